@@ -31,3 +31,10 @@ if(GYROLESS_BUILD_TESTS)
   target_compile_definitions(gyrolessd_candump_test PRIVATE GYROLESSD_PATH="$<TARGET_FILE:gyrolessd>")
   add_dependencies(gyrolessd_candump_test gyrolessd)
 endif()
+
+if(GYROLESS_BUILD_TESTS)
+  # sd_notify protocol against real AF_UNIX datagram sockets (path and abstract): label "unit".
+  gyroless_add_test(notify_test LABELS unit
+    SOURCES tests/notify_test.cpp
+    LIBS gyroless::daemon gyroless::counting_allocator)
+endif()
