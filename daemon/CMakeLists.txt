@@ -1,6 +1,6 @@
 # gyrolessd: a thin main over gyroless_daemon (command line, logging, exit codes), which drives
 # the pipeline library.
-add_library(gyroless_daemon src/gyrolessd.cpp src/sd_notify.cpp)
+add_library(gyroless_daemon src/gyrolessd.cpp src/sd_notify.cpp src/journal_sink.cpp)
 add_library(gyroless::daemon ALIAS gyroless_daemon)
 target_include_directories(gyroless_daemon PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
@@ -37,4 +37,8 @@ if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(notify_test LABELS unit
     SOURCES tests/notify_test.cpp
     LIBS gyroless::daemon gyroless::counting_allocator)
+  # The journal-aware log sink (priorities, JOURNAL_STREAM detection): label "unit".
+  gyroless_add_test(systemd_journal_sink_test LABELS unit
+    SOURCES tests/systemd_journal_sink_test.cpp
+    LIBS gyroless::daemon spdlog::spdlog)
 endif()
