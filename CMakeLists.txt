@@ -36,6 +36,7 @@ add_subdirectory(core)        # gyroless::core       types, cluster geometry, mo
 add_subdirectory(estimator)   # gyroless::estimator  every estimation method + fusion (no I/O)
 add_subdirectory(sim)         # gyroless::sim        rigid-body trajectories, sensor error model, ADC
 add_subdirectory(can-protocol) # gyroless::can       CAN frames, CANaerospace, DBC, candump logs
+add_subdirectory(socketcan)   # gyroless::socketcan  RAII SocketCAN CAN_RAW sockets (Linux)
 add_subdirectory(config)      # gyroless::config     TOML configuration with line-accurate errors
 add_subdirectory(pipeline)    # gyroless::pipeline   sample files, assembly, estimation, fusion, outputs
 # Executables (thin mains)
