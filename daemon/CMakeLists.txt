@@ -41,4 +41,10 @@ if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(systemd_journal_sink_test LABELS unit
     SOURCES tests/systemd_journal_sink_test.cpp
     LIBS gyroless::daemon spdlog::spdlog)
+  # systemd/example.toml (installed as /etc/gyroless/example.toml) is a valid configuration.
+  gyroless_add_test(systemd_example_config_test LABELS unit
+    SOURCES tests/systemd_example_config_test.cpp
+    LIBS gyroless::config)
+  target_compile_definitions(systemd_example_config_test PRIVATE
+    GYROLESS_EXAMPLE_TOML="${PROJECT_SOURCE_DIR}/systemd/example.toml")
 endif()
