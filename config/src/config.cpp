@@ -258,6 +258,9 @@ class TableReader {
     return &it->second;
   }
 
+  /// Whether the table has `key` (does not mark it as known).
+  bool has(std::string_view key) const { return table_.find(key) != table_.end(); }
+
   /// Where `key` is written (the key itself, so the column points at the start of the line).
   Pos key_pos(std::string_view key) const {
     const auto it = table_.find(key);
@@ -580,10 +583,12 @@ void parse_adc(TableReader& r, AdcConfig& adc) {
 
 void parse_can(TableReader& r, Config& cfg) {
   CanConfig& c = cfg.can;
+  const bool have_single = r.has("interface");
   if (auto s = r.string("interface", Need::kOptional)) {
     const std::string why = interface_problem(*s, false);
     if (why.empty()) {
       c.interface = *s;
+      c.interfaces = {*s};
     } else {
       r.ctx().error(r.key_pos("interface"), r.key_path("interface"), why);
     }
@@ -634,6 +639,52 @@ void parse_can(TableReader& r, Config& cfg) {
   if (auto v = r.boolean("rate_state", Need::kOptional)) c.output.send_rate_state = *v;
   if (auto v = r.real("health_period_s", Need::kOptional, positive())) c.health_period_s = *v;
   if (auto v = r.real("stale_timeout_s", Need::kOptional, positive())) c.stale_timeout_s = *v;
+  // After the older keys, so that "allowed:" lists keep their order.
+  if (const toml::node* n = r.get("interfaces", Need::kOptional)) {
+    const auto* a = n->as_array();
+    if (have_single) {
+      r.ctx().error(r.key_pos("interfaces"), r.key_path("interfaces"),
+                    "give either interface or interfaces, not both");
+    } else if (a == nullptr) {
+      r.type_error("interfaces", "an array of interface names", *n);
+    } else if (a->empty()) {
+      r.ctx().error(r.key_pos("interfaces"), r.key_path("interfaces"),
+                    "must name at least one interface");
+    } else {
+      std::vector<std::string> names;
+      bool good = true;
+      for (std::size_t i = 0; i < a->size(); ++i) {
+        const toml::node& e = *a->get(i);
+        const std::string epath = r.key_path("interfaces") + "[" + std::to_string(i) + "]";
+        Pos epos = pos_of(e.source());
+        if (epos.line <= 0) epos = r.key_pos("interfaces");
+        const auto* str = e.as_string();
+        if (str == nullptr) {
+          r.ctx().error(epos, epath, "expected a string, got " + type_name(e));
+          good = false;
+          continue;
+        }
+        std::string why = interface_problem(str->get(), false);
+        if (why.empty() && std::find(names.begin(), names.end(), str->get()) != names.end()) {
+          why = "\"" + str->get() + "\" is listed twice";
+        }
+        if (!why.empty()) {
+          r.ctx().error(epos, epath, why);
+          good = false;
+          continue;
+        }
+        names.push_back(str->get());
+      }
+      if (good) {
+        c.interfaces = std::move(names);
+        c.interface = c.interfaces.front();
+      }
+    }
+  }
+  if (auto v = r.real("deadline_s", Need::kOptional, within(1e-6, 10.0, "s"))) c.deadline_s = *v;
+  if (auto v = r.integer("output_every", Need::kOptional, 1, 10000)) {
+    c.output_every = static_cast<int>(*v);
+  }
   if (auto v = r.integer("max_counter_gap", Need::kOptional, 1, 32767)) {
     c.intake.max_counter_gap = static_cast<std::uint16_t>(*v);
   }
@@ -647,6 +698,46 @@ void parse_can(TableReader& r, Config& cfg) {
     c.intake.reject_sensor_fault = *v;
   }
   parse_adc(r, c.adc);
+}
+
+void parse_daemon(TableReader& r, Config& cfg) {
+  DaemonConfig& d = cfg.daemon;
+  if (auto v = r.integer("sched_fifo_priority", Need::kOptional, 0, 99)) {
+    d.sched_fifo_priority = static_cast<int>(*v);
+  }
+  if (auto v = r.boolean("mlockall", Need::kOptional)) d.mlockall = *v;
+  if (const toml::node* n = r.get("cpu_affinity", Need::kOptional)) {
+    const auto* a = n->as_array();
+    if (a == nullptr) {
+      r.type_error("cpu_affinity", "an array of CPU numbers", *n);
+    } else {
+      std::vector<int> cpus;
+      bool good = true;
+      for (std::size_t i = 0; i < a->size(); ++i) {
+        const toml::node& e = *a->get(i);
+        const std::string epath = r.key_path("cpu_affinity") + "[" + std::to_string(i) + "]";
+        Pos epos = pos_of(e.source());
+        if (epos.line <= 0) epos = r.key_pos("cpu_affinity");
+        const auto* v = e.as_integer();
+        if (v == nullptr) {
+          r.ctx().error(epos, epath, "expected an integer, got " + type_name(e));
+          good = false;
+        } else if (v->get() < 0 || v->get() > 1023) {
+          r.ctx().error(epos, epath,
+                        "must be within [0, 1023] (got " + std::to_string(v->get()) + ")");
+          good = false;
+        } else if (std::find(cpus.begin(), cpus.end(), static_cast<int>(v->get())) !=
+                   cpus.end()) {
+          r.ctx().error(epos, epath, "CPU " + std::to_string(v->get()) + " is listed twice");
+          good = false;
+        } else {
+          cpus.push_back(static_cast<int>(v->get()));
+        }
+      }
+      if (good) d.cpu_affinity = std::move(cpus);
+    }
+  }
+  if (auto v = r.real("stats_period_s", Need::kOptional, positive())) d.stats_period_s = *v;
 }
 
 constexpr double kDegToRad = kPi / 180.0;
@@ -692,6 +783,16 @@ bool parse_cluster(TableReader& r, ClusterConfig& c, const CanConfig& defaults) 
   if (auto ph = r.vec3("phase_rad", Need::kOptional, true, any_value())) c.geometry.phase_rad = *ph;
   parse_adc(r, c.adc);
   c.scale = c.adc.scale();
+  if (auto s = r.string("calibration", Need::kOptional)) {
+    if (s->empty()) {
+      r.ctx().error(r.key_pos("calibration"), r.key_path("calibration"),
+                    "must name a file (omit the key for no calibration)");
+    } else {
+      const std::filesystem::path p(*s);
+      c.calibration_file =
+          p.is_absolute() ? p : (std::filesystem::path(r.ctx().file()).parent_path() / p);
+    }
+  }
   return r.ctx().count() == errors_before;
 }
 
@@ -743,11 +844,12 @@ struct Section {
 
 // The top-level tables the configuration understands, in parse order (not file order: [can]
 // comes before [[cluster]] because it holds the clusters' ADC defaults). Future tables
-// ([daemon], [calibration]) are added here; anything not listed is reported as unknown.
-constexpr std::array<Section, 4> kSections = {{
+// ([calibration]) are added here; anything not listed is reported as unknown.
+constexpr std::array<Section, 5> kSections = {{
     {"estimator", Shape::kTable, true, &parse_estimator},
     {"sensor", Shape::kTable, true, &parse_sensor},
     {"can", Shape::kTable, false, &parse_can},
+    {"daemon", Shape::kTable, false, &parse_daemon},
     {"cluster", Shape::kArrayOfTables, true, nullptr},
 }};
 

@@ -39,19 +39,35 @@ struct AdcConfig {
 
 /// The [can] table (docs/configuration.md): bus, identifiers, intake checks, ADC defaults.
 struct CanConfig {
-  std::string interface{"can0"};   // sample frames in
+  std::string interface{"can0"};   // sample frames in (the first of `interfaces`)
+  /// Every input interface (live mode reads them all); `interface` alone when the file gives
+  /// `interface` or neither key. Never empty after parsing.
+  std::vector<std::string> interfaces{"can0"};
   std::string output_interface;    // output frames; empty = interface
   can::RateOutputOptions output;   // node_id, CANaerospace ids, canaerospace / rate_state
   can::IntakeOptions intake;       // max_counter_gap, phase_tolerance_rad, reject_* ...
   bool phase_check{true};          // check phase advance against frequency_hz
   double health_period_s{1.0};     // s, > 0
   double stale_timeout_s{0.05};    // s, > 0
+  /// Live mode: a sample set is fused from the clusters present this long after its first
+  /// frame arrived, if it is not complete before (s, > 0).
+  double deadline_s{0.005};
+  /// Publish one output per this many fused estimates, their average (1 = every estimate).
+  int output_every{1};
   AdcConfig adc;                   // default of every [[cluster]]
 
   /// The interface the output frames go to.
   const std::string& output_iface() const noexcept {
     return output_interface.empty() ? interface : output_interface;
   }
+};
+
+/// The [daemon] table: how the live daemon runs (docs/daemon.md).
+struct DaemonConfig {
+  int sched_fifo_priority{0};     // SCHED_FIFO priority 1..99; 0 = normal scheduling
+  bool mlockall{false};           // lock all current and future memory (mlockall)
+  std::vector<int> cpu_affinity;  // CPUs the daemon may run on; empty = all
+  double stats_period_s{10.0};    // period of the counters log line, s (> 0)
 };
 
 /// One [[cluster]] table.
@@ -62,6 +78,10 @@ struct ClusterConfig {
   Vec3 orientation_rad{Vec3::Zero()};  // roll, pitch, yaw the mount was built from (rad)
   AdcConfig adc;             // [can] defaults, overridden per cluster
   can::ChannelScale scale{can::ChannelScale::paper()};  // adc.scale(): counts -> m/s^2
+  /// `calibration = "path"`, resolved against the configuration file's directory; empty when
+  /// not given. Reserved for the calibration file of docs/calibration.md: parsed here, not
+  /// read (the calibration module loads it).
+  std::filesystem::path calibration_file;
   int line{0};               // line of the [[cluster]] header (for messages)
 };
 
@@ -72,6 +92,7 @@ struct Config {
   EstimatorOptions estimator;     // [estimator] limits + [sensor] uncertainties
   FusionOptions fusion;           // [estimator] fusion, outlier_chi2
   CanConfig can;                  // [can] (optional: all defaults)
+  DaemonConfig daemon;            // [daemon] (optional: all defaults)
   std::vector<ClusterConfig> clusters;  // in file order; at least one, ids unique
 
   /// The cluster with this id, or nullptr.
