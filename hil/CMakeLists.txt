@@ -1,11 +1,18 @@
 # gyroless-hil: thin main over gyroless_hil (scenario building, output files, subcommands).
 add_library(gyroless_hil src/scenario.cpp src/output.cpp src/simulate_command.cpp
-  src/csv_table.cpp src/compare.cpp src/compare_command.cpp)
+  src/csv_table.cpp src/compare.cpp src/compare_command.cpp src/capture.cpp src/plot.cpp
+  src/process.cpp src/progress.cpp src/pacing.cpp src/replay_command.cpp src/can_sink.cpp)
 add_library(gyroless::hil ALIAS gyroless_hil)
 target_include_directories(gyroless_hil PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(gyroless_hil PUBLIC gyroless::sim gyroless::can PRIVATE CLI11::CLI11 spdlog::spdlog)
 gyroless_target_defaults(gyroless_hil)
+# replay sends through gyroless::socketcan; OFF falls back to a minimal CAN_RAW socket of our own.
+option(GYROLESS_HIL_USE_SOCKETCAN "gyroless-hil replay sends through gyroless::socketcan" ON)
+if(GYROLESS_HIL_USE_SOCKETCAN AND TARGET gyroless::socketcan)
+  target_link_libraries(gyroless_hil PRIVATE gyroless::socketcan)
+  target_compile_definitions(gyroless_hil PRIVATE GYROLESS_HIL_HAVE_SOCKETCAN=1)
+endif()
 
 add_executable(gyroless-hil src/main.cpp)
 target_link_libraries(gyroless-hil PRIVATE gyroless::hil CLI11::CLI11 spdlog::spdlog)

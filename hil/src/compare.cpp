@@ -97,7 +97,7 @@ double WindowStats::rms(std::size_t axis) const noexcept {
 
 CompareResult compare_streams(std::istream& truth, std::string truth_name, std::istream& rates,
                               std::string rates_name, const CompareSettings& settings,
-                              const CompareMessageSink& on_error) {
+                              const CompareMessageSink& on_error, const MatchSink& on_match) {
   CompareResult r;
   r.settings = settings;
   r.truth.name = truth_name;
@@ -217,6 +217,9 @@ CompareResult compare_streams(std::istream& truth, std::string truth_name, std::
       continue;
     }
     ++r.matched;
+    if (on_match)
+      on_match(te, std::span<const double>(v.data() + 1, kAxes),
+               std::span<const double>(at.data() + 1, kAxes), usable);
 
     // Its window: [k width, (k+1) width), with a boundary within tol counting as reached.
     constexpr double kMaxIndex = 4.0e18;  // keeps the conversion defined for absurd times
@@ -362,7 +365,8 @@ std::string json_out_of_span(const OutOfSpan& o) {
 }  // namespace
 
 std::string format_report(const CompareResult& r, std::span<const Threshold> thresholds,
-                          std::span<const AcceptanceFailure> failures) {
+                          std::span<const AcceptanceFailure> failures,
+                          const ReportExtras* extras) {
   std::string o;
   o += fmt::format("# Rate estimates vs truth: `{}`\n\n", r.rates.name);
   o += "Written by `gyroless-hil compare` (docs/hil.md). Errors are estimate − truth, in the "
@@ -440,6 +444,24 @@ std::string format_report(const CompareResult& r, std::span<const Threshold> thr
   }
   if (r.windows.empty()) o += "| – | – | 0 | 0 | – | – | – | – | – | – |\n";
   o += "\nOnly windows that hold an estimate are listed.\n\n";
+
+  if (extras != nullptr && !extras->bus.empty()) {
+    o += "## Bus and daemon\n\n| what | value |\n| --- | --- |\n";
+    for (const auto& [k, v] : extras->bus) o += fmt::format("| {} | {} |\n", k, v);
+    o += '\n';
+    for (const std::string& n : extras->notes) o += n + "\n\n";
+  }
+  if (extras != nullptr && !extras->latency.empty()) {
+    o += "## Latency\n\n| what | value |\n| --- | --- |\n";
+    for (const auto& [k, v] : extras->latency) o += fmt::format("| {} | {} |\n", k, v);
+    o += '\n';
+  }
+  if (extras != nullptr && !extras->plots.empty()) {
+    o += "## Plots\n\n";
+    for (const auto& [title, path] : extras->plots)
+      o += fmt::format("- [{}]({})\n", title, path);
+    o += '\n';
+  }
 
   o += "## Acceptance\n\n";
   if (thresholds.empty()) {

@@ -1,6 +1,8 @@
 // `gyroless-hil compare`: the command line and the files around compare_streams().
+#include "gyroless/hil/capture.hpp"
 #include "gyroless/hil/compare.hpp"
 #include "gyroless/hil/output.hpp"
+#include "gyroless/hil/plot.hpp"
 
 #include <CLI/CLI.hpp>
 #include <spdlog/fmt/fmt.h>
@@ -10,6 +12,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <system_error>
 
 namespace gyroless::hil {
@@ -63,7 +66,69 @@ void write_atomically(const std::string& path, const std::string& text) {
   spdlog::info("compare: wrote {}", path);
 }
 
+std::string relative_to(const std::string& path, const std::string& dir) {
+  std::error_code ec;
+  const auto rel = std::filesystem::relative(path, dir.empty() ? "." : dir, ec);
+  return ec || rel.empty() ? path : rel.string();
+}
+
 }  // namespace
+
+const std::array<std::string_view, kAxes> kAxisTitles = {
+    "roll rate p",          "pitch rate q",          "yaw rate r",
+    "roll acceleration ṗ", "pitch acceleration q̇", "yaw acceleration ṙ"};
+
+std::string write_rate_plots(const std::string& dir, std::span<const MatchedRow> rows,
+                             const std::string& label, const std::string& report_dir,
+                             ReportExtras& extras) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return "cannot create " + dir + ": " + ec.message();
+  const std::filesystem::path d(dir);
+  const std::filesystem::path data = d / "estimate_vs_truth.dat";
+  try {
+    AtomicFile f(data);
+    std::string buf = "# t p q r pdot qdot rdot (estimate) p q r pdot qdot rdot (truth)\n";
+    for (const MatchedRow& m : rows) {
+      append_number(buf, m.t);
+      for (double v : m.estimate) {
+        buf += ' ';
+        if (std::isfinite(v)) append_number(buf, v); else buf += "nan";
+      }
+      for (double v : m.truth) {
+        buf += ' ';
+        append_number(buf, v);
+      }
+      buf += '\n';
+      if (buf.size() > (1u << 16)) {
+        f.write(buf);
+        buf.clear();
+      }
+    }
+    f.write(buf);
+    f.commit();
+  } catch (const OutputError& e) {
+    return e.what();
+  }
+  std::vector<PlotSpec> specs;
+  for (std::size_t i = 0; i < kAxes; ++i) {
+    PlotSpec s;
+    s.png = d / (std::string(kAxisNames[i]) + ".png");
+    s.title = fmt::format("{}: estimated vs true ({})", kAxisTitles[i], label);
+    s.xlabel = "time (s)";
+    s.ylabel = fmt::format("{} ({})", kAxisNames[i], kAxisUnits[i]);
+    s.data = data.string();
+    s.series.push_back({"true", static_cast<int>(8 + i), "", "lines lw 2 lc rgb '#000000'"});
+    s.series.push_back({"estimated", static_cast<int>(2 + i), "", "lines lc rgb '#d62728'"});
+    specs.push_back(std::move(s));
+  }
+  const std::string err = render_plots(specs, d / "estimate_vs_truth.gp");
+  if (!err.empty()) return err;
+  for (std::size_t i = 0; i < kAxes; ++i)
+    extras.plots.emplace_back(fmt::format("{}: estimated vs true", kAxisTitles[i]),
+                              relative_to(specs[i].png.string(), report_dir));
+  return {};
+}
 
 CLI::App* add_compare_command(CLI::App& app, CompareOptions& o) {
   CLI::App* cmd = app.add_subcommand(
@@ -76,9 +141,19 @@ CLI::App* add_compare_command(CLI::App& app, CompareOptions& o) {
       ->type_name("truth.csv");
   cmd->add_option("--rates", o.rates_path,
                   "The estimates: RATES.csv as gyrolessd writes it (header starting "
-                  "t,p,q,r,pdot,qdot,rdot; sigma_*, clusters, quality, flags optional)")
+                  "t,p,q,r,pdot,qdot,rdot; sigma_*, clusters, quality, flags optional), or a "
+                  "candump log of the daemon's output frames (name ending in .log or first "
+                  "byte '('): its rate-state frames, else its CANaerospace messages")
       ->required()
-      ->type_name("RATES.csv");
+      ->type_name("RATES.csv|OUT.log");
+  cmd->add_option("--node-id", o.node_id,
+                  "With a candump --rates: the daemon's [can] node_id (rate-state, health ids)")
+      ->check(CLI::Range(1, 255))
+      ->default_val(1);
+  cmd->add_option("--plots", o.plots_dir,
+                  "Write PNG plots of estimate vs truth (one per axis) and their data here; "
+                  "the report links them")
+      ->type_name("DIR");
   cmd->add_option("--window", o.settings.window_s,
                   "Width of the per-window RMS table in s; windows start at multiples of it")
       ->check(CLI::Validator(
@@ -129,8 +204,59 @@ int run_compare(const CompareOptions& o, std::FILE* out) {
     if (!open_input(truth, o.truth_path) || !open_input(rates, o.rates_path)) return kExitNoInput;
 
     ErrorLog log;
-    const CompareResult r = compare_streams(truth, o.truth_path, rates, o.rates_path, o.settings,
-                                            [&log](const std::string& m) { log(m); });
+    ReportExtras extras = o.extras;
+    std::istringstream captured;
+    std::istream* rates_in = &rates;
+    bool capture_bad = false;
+    if (looks_like_candump(o.rates_path)) {
+      CaptureSettings cs;
+      cs.node_id = o.node_id;
+      const CaptureResult cap =
+          read_capture(rates, o.rates_path, cs, [&log](const std::string& m) { log(m); });
+      if (cap.read_error) return kExitIo;
+      capture_bad = cap.bad_lines + cap.bad_frames > 0;
+      spdlog::info("compare: {}: {} lines, {} rate-state, {} CANaerospace, {} health, {} other "
+                   "frames; {} bad lines, {} bad frames",
+                   o.rates_path, cap.lines, cap.rate_state_frames, cap.canas_frames,
+                   cap.health_frames, cap.other_frames, cap.bad_lines, cap.bad_frames);
+      if (cap.rate_state_frames == 0 && cap.canas_frames == 0)
+        spdlog::warn("compare: {} holds no output frame of node {}", o.rates_path, o.node_id);
+      extras.bus.emplace_back("estimates from",
+                              cap.used_rate_state
+                                  ? fmt::format("{} rate-state frames", cap.rate_state_frames)
+                                  : fmt::format("{} CANaerospace messages", cap.canas_frames));
+      if (cap.used_rate_state)
+        extras.bus.emplace_back("rate-state frames lost (counter gaps) / out of order",
+                                fmt::format("{} / {}", cap.counter_gaps, cap.out_of_order));
+      extras.bus.emplace_back("undecodable lines / output frames",
+                              fmt::format("{} / {}", cap.bad_lines, cap.bad_frames));
+      if (cap.last_health) {
+        const can::Health& h = *cap.last_health;
+        extras.bus.emplace_back("daemon: frames received (last health frame)",
+                                std::to_string(h.frames_received));
+        extras.bus.emplace_back("daemon: frames rejected", std::to_string(h.frames_rejected));
+        extras.bus.emplace_back("daemon: samples missing", std::to_string(h.samples_missing));
+        extras.bus.emplace_back("daemon: estimates published",
+                                std::to_string(h.estimates_published));
+      }
+      captured.str(cap.rates_csv);
+      rates_in = &captured;
+    }
+    std::vector<MatchedRow> matched;
+    const bool plots = !o.plots_dir.empty();
+    const MatchSink on_match = [&](double t, std::span<const double> e,
+                                   std::span<const double> tr, bool usable) {
+      MatchedRow m;
+      m.t = t;
+      for (std::size_t i = 0; i < kAxes; ++i) {
+        m.estimate[i] = usable ? e[i] : std::nan("");
+        m.truth[i] = tr[i];
+      }
+      matched.push_back(m);
+    };
+    CompareResult r = compare_streams(truth, o.truth_path, *rates_in, o.rates_path, o.settings,
+                                      [&log](const std::string& m) { log(m); },
+                                      plots ? on_match : MatchSink{});
     if (log.hidden() > 0)
       spdlog::error("compare: {} more bad rows not shown", log.hidden());
     if (r.fatal) {
@@ -149,12 +275,23 @@ int run_compare(const CompareOptions& o, std::FILE* out) {
                    "(t = {:.9g} ... {:.9g} s)",
                    r.after.count, r.truth.t_last, r.after.t_first, r.after.t_last);
 
+    if (plots) {
+      const std::string report_dir =
+          std::filesystem::path(o.report_path).parent_path().string();
+      const std::string err = write_rate_plots(o.plots_dir, matched, o.rates_path, report_dir,
+                                               extras);
+      if (err.empty())
+        spdlog::info("compare: wrote {} plots into {}", kAxes, o.plots_dir);
+      else
+        spdlog::error("compare: plots: {}", err);
+    }
     const std::vector<AcceptanceFailure> failures = check_acceptance(r, o.thresholds);
     int rc = compare_exit_code(r, failures);
+    if (capture_bad && rc == kExitOk) rc = kExitDataErr;
     bool report_written = false;
     try {
       if (!o.report_path.empty()) {
-        write_atomically(o.report_path, format_report(r, o.thresholds, failures));
+        write_atomically(o.report_path, format_report(r, o.thresholds, failures, &extras));
         report_written = true;
       }
       if (!o.json_path.empty())

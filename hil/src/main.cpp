@@ -1,6 +1,7 @@
-// gyroless-hil: hardware-in-the-loop and simulation tools. Subcommands: simulate, compare
-// (replay and run are planned).
+// gyroless-hil: hardware-in-the-loop and simulation tools. Subcommands: simulate, compare,
+// replay, study, run (docs/hil.md).
 #include "gyroless/hil/compare.hpp"
+#include "gyroless/hil/replay.hpp"
 #include "gyroless/hil/simulate.hpp"
 
 #include <CLI/CLI.hpp>
@@ -21,6 +22,8 @@ int main(int argc, char** argv) {
   CLI::App* simulate_cmd = gyroless::hil::add_simulate_command(app, simulate);
   gyroless::hil::CompareOptions compare;
   CLI::App* compare_cmd = gyroless::hil::add_compare_command(app, compare);
+  gyroless::hil::ReplayOptions replay;
+  CLI::App* replay_cmd = gyroless::hil::add_replay_command(app, replay);
 
   try {
     app.parse(argc, argv);
@@ -31,5 +34,6 @@ int main(int argc, char** argv) {
   if (quiet) spdlog::set_level(spdlog::level::warn);
   if (simulate_cmd->parsed()) return gyroless::hil::run_simulate(simulate);
   if (compare_cmd->parsed()) return gyroless::hil::run_compare(compare);
+  if (replay_cmd->parsed()) return gyroless::hil::run_replay(replay);
   return gyroless::hil::kExitUsage;
 }

@@ -15,6 +15,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 namespace CLI {
@@ -114,11 +115,17 @@ struct CompareResult {
 /// Called with each rejected row's message ("file:line: reason") and each fatal problem.
 using CompareMessageSink = std::function<void(const std::string&)>;
 
+/// Called for each estimate inside the truth's span: its t, the six estimated values (NaN for an
+/// invalid row), the truth at t, and whether the row was usable.
+using MatchSink = std::function<void(double t, std::span<const double> estimate,
+                                     std::span<const double> truth, bool usable)>;
+
 /// Streams both files once, matching each estimate to the truth at its t by linear
 /// interpolation between the bracketing truth rows. Never throws for bad input.
 CompareResult compare_streams(std::istream& truth, std::string truth_name, std::istream& rates,
                               std::string rates_name, const CompareSettings& settings,
-                              const CompareMessageSink& on_error = {});
+                              const CompareMessageSink& on_error = {},
+                              const MatchSink& on_match = {});
 
 /// An acceptance threshold: the axis's RMS error must not exceed max_rms.
 struct Threshold {
@@ -144,15 +151,43 @@ std::vector<AcceptanceFailure> check_acceptance(const CompareResult& result,
 int compare_exit_code(const CompareResult& result,
                       std::span<const AcceptanceFailure> failures) noexcept;
 
+/// More for the report: plots (title, path relative to the report) and the bus and daemon
+/// figures of a HIL run or a captured log (label, value), each list its own section.
+struct ReportExtras {
+  std::vector<std::pair<std::string, std::string>> plots;
+  std::vector<std::pair<std::string, std::string>> bus;
+  std::vector<std::pair<std::string, std::string>> latency;
+  std::vector<std::string> notes;  // paragraphs after the bus table
+};
+
 /// Readable Markdown report (numbers "%.4g").
 std::string format_report(const CompareResult& result, std::span<const Threshold> thresholds,
-                          std::span<const AcceptanceFailure> failures);
+                          std::span<const AcceptanceFailure> failures,
+                          const ReportExtras* extras = nullptr);
 /// Machine-readable JSON summary (numbers as shortest round-trip text, NaN as null).
 std::string format_json(const CompareResult& result, std::span<const Threshold> thresholds,
                         std::span<const AcceptanceFailure> failures);
 /// A short plain-text summary for the terminal.
 std::string format_summary(const CompareResult& result, std::span<const Threshold> thresholds,
                            std::span<const AcceptanceFailure> failures);
+
+/// One estimate and the truth at its time, for plotting.
+struct MatchedRow {
+  double t{0.0};
+  std::array<double, kAxes> estimate{};  // NaN for an invalid estimate
+  std::array<double, kAxes> truth{};
+};
+
+/// Long names for titles: "roll rate p", ..., "yaw acceleration ṙ".
+extern const std::array<std::string_view, kAxes> kAxisTitles;
+
+/// Writes DIR/estimate_vs_truth.dat and one PNG per axis, DIR/{p,q,r,pdot,qdot,rdot}.png
+/// (estimated and true value against time: the paper's Figures 3-8), and adds them to
+/// extras.plots with paths relative to `report_dir`. `label` goes into the titles. Returns ""
+/// on success, else what went wrong (no plots then).
+std::string write_rate_plots(const std::string& dir, std::span<const MatchedRow> rows,
+                             const std::string& label, const std::string& report_dir,
+                             ReportExtras& extras);
 
 /// Everything the compare command can be told.
 struct CompareOptions {
@@ -162,6 +197,9 @@ struct CompareOptions {
   std::string json_path;    // empty: no JSON
   CompareSettings settings;
   std::vector<Threshold> thresholds;
+  std::string plots_dir;     // empty: no plots; else PNGs of estimate vs truth (Figures 3-8)
+  std::uint8_t node_id{1};   // a candump --rates: the daemon's node id
+  ReportExtras extras;       // more sections for the report (gyroless-hil run fills them)
 };
 
 /// Adds the `compare` subcommand to app; its options fill `options`. Returns the subcommand.

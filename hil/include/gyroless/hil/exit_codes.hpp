@@ -8,6 +8,7 @@ inline constexpr int kExitAcceptance = 1;  // compare: an --max-rms threshold wa
 inline constexpr int kExitUsage = 64;      // EX_USAGE: bad command line
 inline constexpr int kExitDataErr = 65;    // EX_DATAERR: bad input rows or header
 inline constexpr int kExitNoInput = 66;    // EX_NOINPUT: an input file cannot be opened
+inline constexpr int kExitUnavailable = 69; // EX_UNAVAILABLE: replay/run: no CAN interface
 inline constexpr int kExitSoftware = 70;   // EX_SOFTWARE: internal error
 inline constexpr int kExitCantCreate = 73; // EX_CANTCREAT: compare: an output cannot be written
 inline constexpr int kExitIo = 74;         // EX_IOERR: simulate: cannot write; compare: read error
