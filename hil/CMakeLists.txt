@@ -1,7 +1,8 @@
 # gyroless-hil: thin main over gyroless_hil (scenario building, output files, subcommands).
 add_library(gyroless_hil src/scenario.cpp src/output.cpp src/simulate_command.cpp
   src/csv_table.cpp src/compare.cpp src/compare_command.cpp src/capture.cpp src/plot.cpp
-  src/process.cpp src/progress.cpp src/pacing.cpp src/replay_command.cpp src/can_sink.cpp)
+  src/process.cpp src/progress.cpp src/pacing.cpp src/replay_command.cpp src/can_sink.cpp
+  src/study_command.cpp)
 add_library(gyroless::hil ALIAS gyroless_hil)
 target_include_directories(gyroless_hil PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)

@@ -3,6 +3,7 @@
 #include "gyroless/hil/compare.hpp"
 #include "gyroless/hil/replay.hpp"
 #include "gyroless/hil/simulate.hpp"
+#include "gyroless/hil/study.hpp"
 
 #include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -24,6 +25,8 @@ int main(int argc, char** argv) {
   CLI::App* compare_cmd = gyroless::hil::add_compare_command(app, compare);
   gyroless::hil::ReplayOptions replay;
   CLI::App* replay_cmd = gyroless::hil::add_replay_command(app, replay);
+  gyroless::hil::StudyOptions study;
+  CLI::App* study_cmd = gyroless::hil::add_study_command(app, study);
 
   try {
     app.parse(argc, argv);
@@ -35,5 +38,6 @@ int main(int argc, char** argv) {
   if (simulate_cmd->parsed()) return gyroless::hil::run_simulate(simulate);
   if (compare_cmd->parsed()) return gyroless::hil::run_compare(compare);
   if (replay_cmd->parsed()) return gyroless::hil::run_replay(replay);
+  if (study_cmd->parsed()) return gyroless::hil::run_study(study);
   return gyroless::hil::kExitUsage;
 }
