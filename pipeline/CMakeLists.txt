@@ -5,7 +5,9 @@ add_library(gyroless_pipeline
   src/rates_csv.cpp
   src/pipeline.cpp
   src/replay.cpp
-  src/can_log.cpp)
+  src/can_log.cpp
+  src/health.cpp
+  src/decimate.cpp)
 add_library(gyroless::pipeline ALIAS gyroless_pipeline)
 target_include_directories(gyroless_pipeline PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
@@ -16,6 +18,7 @@ gyroless_target_defaults(gyroless_pipeline)
 if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(pipeline_test LABELS unit
     SOURCES tests/samples_csv_test.cpp tests/rates_csv_test.cpp tests/replay_test.cpp
+            tests/live_support_test.cpp
     LIBS gyroless::pipeline)
   # Own binary: it replaces the global operator new to count allocations.
   gyroless_add_test(pipeline_alloc_test LABELS unit

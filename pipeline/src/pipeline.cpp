@@ -65,6 +65,10 @@ Pipeline& Pipeline::operator=(Pipeline&&) noexcept = default;
 
 int Pipeline::cluster_index(std::uint16_t id) const noexcept { return index_of_[id]; }
 
+bool Pipeline::in_pending(double t) const noexcept {
+  return pending_ && std::abs(t - instant_t_) <= kInstantTolerance;
+}
+
 Pipeline::PushResult Pipeline::push(std::uint16_t cluster_id, double t,
                                     const Channels& y) noexcept {
   return push_impl(cluster_id, t, y, nullptr);

@@ -2,6 +2,7 @@
 
 #include "gyroless/can/candump.hpp"
 #include "gyroless/pipeline/can_log.hpp"
+#include "gyroless/pipeline/health.hpp"
 #include "gyroless/pipeline/rates_csv.hpp"
 #include "gyroless/pipeline/samples_csv.hpp"
 
@@ -73,60 +74,20 @@ class Output {
   std::optional<CanLogWriter> log_;
 };
 
-/// Health of the replay for the output log's health frames (docs/protocol.md, "Health").
-class HealthTracker {
- public:
-  HealthTracker(const Config& config, std::size_t clusters)
-      : stale_s_(config.can.stale_timeout_s), last_good_t_(clusters, 0.0),
-        seen_(clusters, false), entries_(clusters) {
-    for (std::size_t i = 0; i < clusters; ++i) entries_[i].cluster_id = config.clusters[i].id;
-  }
-  void good_sample(std::size_t index, double t) noexcept {
-    last_good_t_[index] = t;
-    seen_[index] = true;
-  }
-  /// Writes a health frame at the estimate's time if one is due.
-  void maybe_write(CanLogWriter& log, const Estimate& e, const Pipeline& pipeline,
-                   std::uint64_t frames, std::uint64_t rejected, std::uint64_t missing,
-                   std::span<const can::ClusterIntakeCounters> intake) noexcept {
-    if (!log.health_due(e.t)) return;
-    can::Health h;
-    switch (e.quality) {
-      case Quality::kGood: h.state = can::DaemonState::kRunning; break;
-      case Quality::kDegraded: h.state = can::DaemonState::kDegraded; break;
-      case Quality::kInvalid: h.state = can::DaemonState::kNoOutput; break;
-    }
-    h.frames_received = static_cast<std::uint32_t>(frames);
-    h.frames_rejected = static_cast<std::uint32_t>(rejected);
-    h.samples_missing = static_cast<std::uint32_t>(missing);
-    h.estimates_published = static_cast<std::uint32_t>(log.rows());
-    for (std::size_t i = 0; i < entries_.size(); ++i) {
-      can::HealthEntry& entry = entries_[i];
-      const can::ClusterIntakeCounters* cc = i < intake.size() ? &intake[i] : nullptr;
-      entry.problem_mask = cc != nullptr ? static_cast<std::uint8_t>(cc->problem_mask & 0x7F) : 0;
-      if (cc != nullptr && cc->last_reject != can::Reject::kNone) {
-        const bool sensor = cc->last_reject == can::Reject::kSaturated ||
-                            cc->last_reject == can::Reject::kSensorFault;
-        entry.state = sensor ? can::ClusterState::kSensorFault : can::ClusterState::kBadFrames;
-      } else if (!seen_[i]) {
-        entry.state = can::ClusterState::kUnseen;
-      } else if (e.t - last_good_t_[i] > stale_s_) {
-        entry.state = can::ClusterState::kStale;
-      } else if (pipeline.rejected(i) || !pipeline.present(i)) {
-        entry.state = can::ClusterState::kExcluded;
-      } else {
-        entry.state = can::ClusterState::kOk;
-      }
-    }
-    log.write_health(e.t, h, entries_);
-  }
-
- private:
-  double stale_s_;
-  std::vector<double> last_good_t_;
-  std::vector<bool> seen_;
-  std::vector<can::HealthEntry> entries_;
-};
+/// A health frame into the output log at the estimate's (sample) time, if one is due.
+void maybe_write_health(HealthTracker& health, CanLogWriter& log, const Estimate& e,
+                        const Pipeline& pipeline, std::uint64_t frames, std::uint64_t rejected,
+                        std::uint64_t missing,
+                        std::span<const can::ClusterIntakeCounters> intake) noexcept {
+  if (!log.health_due(e.t)) return;
+  can::Health h;
+  h.state = daemon_state_of(e.quality);
+  h.frames_received = static_cast<std::uint32_t>(frames);
+  h.frames_rejected = static_cast<std::uint32_t>(rejected);
+  h.samples_missing = static_cast<std::uint32_t>(missing);
+  h.estimates_published = static_cast<std::uint32_t>(log.rows());
+  log.write_health(e.t, h, health.update(e.t, pipeline, intake));
+}
 
 }  // namespace
 
@@ -181,7 +142,7 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
   result.written = writer->file().partial();
   result.candump_input = candump;
   result.candump_output = writer->log() != nullptr;
-  HealthTracker health(config, config.clusters.size());
+  HealthTracker health(config);
   std::optional<can::SampleIntake> intake;
   if (candump) intake.emplace(config.intake_specs(), config.can.intake);
   std::uint64_t csv_rows_seen = 0;  // the health frame's "frames received" for CSV input
@@ -206,10 +167,10 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
       if (CanLogWriter* log = writer->log()) {
         if (intake) {
           const auto& ic = intake->counters();
-          health.maybe_write(*log, *e, pipeline, ic.frames - ic.ignored, ic.rejected_total(),
-                             ic.missing, intake->cluster_counters());
+          maybe_write_health(health, *log, *e, pipeline, ic.frames - ic.ignored,
+                             ic.rejected_total(), ic.missing, intake->cluster_counters());
         } else {
-          health.maybe_write(*log, *e, pipeline, csv_rows_seen, csv_bad, 0, {});
+          maybe_write_health(health, *log, *e, pipeline, csv_rows_seen, csv_bad, 0, {});
         }
       }
       writer->write(*e);

@@ -1,12 +1,13 @@
 // The estimation pipeline: cluster samples in, fused body-frame estimates out.
 //
-// The same object serves the offline replay (replay.hpp) and, later, the live daemon: it does
+// The same object serves the offline replay (replay.hpp) and the live daemon: it does
 // no I/O, and everything it needs is allocated in the constructor, so push() and flush()
 // neither allocate nor throw.
 //
 // Assembly: samples whose times agree within kInstantTolerance (measured from the first sample
 // of the instant) form one sample instant. The instant is complete when a sample with a later
-// time arrives, or on flush() (end of input). Completing it runs, for every configured cluster
+// time arrives, or on flush() (end of input; the live daemon flushes as soon as pending_has()
+// says every cluster it waits for is in, or when its assembly deadline passes). Completing it runs, for every configured cluster
 // present in the instant, in configuration order:
 //   ClusterEstimator::update(sample with its phase, hint)
 // where the phase is the measured one (push with phase_rad: CAN frames) or, without it,
@@ -98,6 +99,15 @@ class Pipeline {
   const Estimate* flush() noexcept;
   /// Forgets the pending instant, the estimators' history and the hint (counters are kept).
   void reset() noexcept;
+
+  /// An instant is pending (has samples, not yet completed).
+  bool pending() const noexcept { return pending_; }
+  /// The pending instant's time (its first sample's t); meaningless when !pending().
+  double pending_time() const noexcept { return instant_t_; }
+  /// Cluster i (configuration order) has a sample in the pending instant.
+  bool pending_has(std::size_t i) const noexcept { return pending_ && clusters_[i].present; }
+  /// Whether t would fall into the pending instant (within kInstantTolerance of its time).
+  bool in_pending(double t) const noexcept;
 
   /// Index of a configured cluster id (configuration order), or -1.
   int cluster_index(std::uint16_t id) const noexcept;

@@ -1,0 +1,46 @@
+#include "gyroless/pipeline/health.hpp"
+
+namespace gyroless {
+
+can::DaemonState daemon_state_of(Quality q) noexcept {
+  switch (q) {
+    case Quality::kGood: return can::DaemonState::kRunning;
+    case Quality::kDegraded: return can::DaemonState::kDegraded;
+    case Quality::kInvalid: return can::DaemonState::kNoOutput;
+  }
+  return can::DaemonState::kNoOutput;
+}
+
+HealthTracker::HealthTracker(const Config& config)
+    : stale_s_(config.can.stale_timeout_s),
+      last_good_(config.clusters.size(), 0.0),
+      seen_(config.clusters.size(), 0),
+      entries_(config.clusters.size()) {
+  for (std::size_t i = 0; i < entries_.size(); ++i) entries_[i].cluster_id = config.clusters[i].id;
+}
+
+std::span<const can::HealthEntry> HealthTracker::update(
+    double now, const Pipeline& pipeline,
+    std::span<const can::ClusterIntakeCounters> intake) noexcept {
+  for (std::size_t i = 0; i < entries_.size(); ++i) {
+    can::HealthEntry& entry = entries_[i];
+    const can::ClusterIntakeCounters* cc = i < intake.size() ? &intake[i] : nullptr;
+    entry.problem_mask = cc != nullptr ? static_cast<std::uint8_t>(cc->problem_mask & 0x7F) : 0;
+    if (cc != nullptr && cc->last_reject != can::Reject::kNone) {
+      const bool sensor = cc->last_reject == can::Reject::kSaturated ||
+                          cc->last_reject == can::Reject::kSensorFault;
+      entry.state = sensor ? can::ClusterState::kSensorFault : can::ClusterState::kBadFrames;
+    } else if (seen_[i] == 0) {
+      entry.state = can::ClusterState::kUnseen;
+    } else if (now - last_good_[i] > stale_s_) {
+      entry.state = can::ClusterState::kStale;
+    } else if (i < pipeline.cluster_count() && (pipeline.rejected(i) || !pipeline.present(i))) {
+      entry.state = can::ClusterState::kExcluded;
+    } else {
+      entry.state = can::ClusterState::kOk;
+    }
+  }
+  return entries_;
+}
+
+}  // namespace gyroless
