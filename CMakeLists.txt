@@ -49,3 +49,6 @@ endif()
 if(GYROLESS_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# cmake --install layout (binaries, systemd unit, example config, docs) and CPack's .deb.
+include(cmake/GyrolessInstall.cmake)

@@ -1,0 +1,107 @@
+# Install layout and the Debian package (docs/systemd.md). Included last by the top-level
+# CMakeLists.txt, once every target exists.
+#
+#   bin/                          gyrolessd, gyroless-hil (gyroless-cal when built)
+#   lib/systemd/system/           gyrolessd@.service           (GYROLESS_SYSTEMD_UNITDIR)
+#   /etc/gyroless/example.toml    (a conffile in the .deb; <prefix>/etc/gyroless/ for a
+#                                  prefix other than /usr, /usr/local; GYROLESS_CONFDIR)
+#   share/doc/gyroless/           README.md, docs/*.md, copyright
+#   share/doc/gyroless/examples/  example.toml, realtime.conf, gyroless.toml
+include(GNUInstallDirs)
+
+set(GYROLESS_SYSTEMD_UNITDIR "lib/systemd/system" CACHE STRING
+    "Where gyrolessd@.service is installed: relative to CMAKE_INSTALL_PREFIX, or absolute")
+set(GYROLESS_CONFDIR "" CACHE STRING
+    "Directory of NAME.toml for the unit: empty = /etc/gyroless for prefix /usr or /usr/local, else <prefix>/etc/gyroless")
+
+# gyrolessd and gyroless-cal have their install rules next to their targets
+# (daemon/CMakeLists.txt, calibration/CMakeLists.txt); gyroless-hil's is here.
+install(TARGETS gyroless-hil RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+set(_gyroless_have_cal 0)
+if(TARGET gyroless-cal)
+  set(_gyroless_have_cal 1)   # the install test expects it in bin/
+endif()
+
+# The unit and the example configuration: paths are filled in at install time (the prefix of
+# `cmake --install --prefix` and of CPack is only known then).
+install(CODE "
+  set(GYROLESS_UNIT_IN \"${PROJECT_SOURCE_DIR}/systemd/gyrolessd@.service.in\")
+  set(GYROLESS_UNIT_OUT_DIR \"${PROJECT_BINARY_DIR}/systemd\")
+  set(GYROLESS_BINDIR \"${CMAKE_INSTALL_BINDIR}\")
+  set(GYROLESS_DOCDIR \"${CMAKE_INSTALL_DOCDIR}\")
+  set(GYROLESS_SYSTEMD_UNITDIR \"${GYROLESS_SYSTEMD_UNITDIR}\")
+  set(GYROLESS_CONFDIR \"${GYROLESS_CONFDIR}\")
+  set(GYROLESS_EXAMPLE_TOML \"${PROJECT_SOURCE_DIR}/systemd/example.toml\")
+  include(\"${CMAKE_CURRENT_LIST_DIR}/GyrolessInstallUnit.cmake\")
+")
+
+install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DOCDIR} RENAME copyright)
+file(GLOB _gyroless_docs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/docs/*.md)
+install(FILES ${_gyroless_docs} DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES systemd/example.toml systemd/realtime.conf config/examples/gyroless.toml
+        DESTINATION ${CMAKE_INSTALL_DOCDIR}/examples)
+
+# ---- CPack: one .deb, package "gyroless" ------------------------------------------------------
+set(GYROLESS_DEB_MAINTAINER "The gyroless developers <gyroless@localhost>" CACHE STRING
+    "Maintainer field of the .deb")
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME gyroless)
+set(CPACK_PACKAGE_VENDOR "The gyroless developers")
+set(CPACK_PACKAGE_CONTACT "${GYROLESS_DEB_MAINTAINER}")
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "${PROJECT_DESCRIPTION}")
+set(CPACK_RESOURCE_FILE_LICENSE ${PROJECT_SOURCE_DIR}/LICENSE)
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEBIAN_PACKAGE_MAINTAINER "${GYROLESS_DEB_MAINTAINER}")
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_PACKAGE_PRIORITY optional)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)   # gyroless_0.1.0_amd64.deb
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)    # Depends: from dpkg-shlibdeps (dpkg-dev)
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "can-utils")
+# The synopsis line is CPACK_PACKAGE_DESCRIPTION_SUMMARY; this is the extended description.
+set(CPACK_DEBIAN_PACKAGE_DESCRIPTION
+"gyrolessd estimates body angular rate and angular acceleration from clusters
+of seven triaxial accelerometers (Costello and Webb 2003) read from SocketCAN,
+and publishes them as CANaerospace frames. It runs as the systemd service
+gyrolessd@NAME (configuration /etc/gyroless/NAME.toml).
+
+gyroless-hil simulates clusters, replays them onto a CAN bus and compares the
+daemon's output with the truth.")
+if(TARGET gyroless-cal)
+  string(APPEND CPACK_DEBIAN_PACKAGE_DESCRIPTION
+         " gyroless-cal fits the clusters' calibration\nfrom spin-table runs.")
+endif()
+# Binaries without their debug information (RelWithDebInfo: 60 MB each otherwise).
+set(CPACK_STRIP_FILES ON)
+# Maintainer scripts (daemon-reload, stop instances on removal) and the conffile list.
+set(_gyroless_deb_dir ${PROJECT_BINARY_DIR}/deb)
+file(MAKE_DIRECTORY ${_gyroless_deb_dir})
+file(WRITE ${_gyroless_deb_dir}/conffiles "/etc/gyroless/example.toml\n")
+foreach(_script postinst prerm postrm)
+  configure_file(${PROJECT_SOURCE_DIR}/systemd/deb/${_script} ${_gyroless_deb_dir}/${_script}
+                 COPYONLY)
+  file(CHMOD ${_gyroless_deb_dir}/${_script} PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE
+       GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
+endforeach()
+set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA
+    ${_gyroless_deb_dir}/conffiles ${_gyroless_deb_dir}/postinst ${_gyroless_deb_dir}/prerm
+    ${_gyroless_deb_dir}/postrm)
+set(CPACK_DEBIAN_PACKAGE_CONTROL_STRICT_PERMISSION ON)
+include(CPack)
+
+# ---- Tests of the installed tree -------------------------------------------------------------
+if(GYROLESS_BUILD_TESTS)
+  # Installs into a temporary DESTDIR (prefix /usr, like the .deb) and checks the file list and
+  # the paths written into the unit. Needs the executables built (the default build).
+  add_test(NAME systemd_install_tree
+           COMMAND ${PROJECT_SOURCE_DIR}/systemd/tests/install_tree.sh
+                   ${CMAKE_COMMAND} ${PROJECT_BINARY_DIR} ${_gyroless_have_cal})
+  set_tests_properties(systemd_install_tree PROPERTIES LABELS "packaging" TIMEOUT 120)
+  # systemd-analyze verify (and the offline security review) of an installed instance,
+  # gyrolessd@test.service, in a temporary root; works without systemd as PID 1.
+  add_test(NAME systemd_analyze_verify
+           COMMAND ${PROJECT_SOURCE_DIR}/systemd/tests/analyze_verify.sh
+                   ${CMAKE_COMMAND} ${PROJECT_BINARY_DIR})
+  set_tests_properties(systemd_analyze_verify PROPERTIES LABELS "packaging" TIMEOUT 120)
+endif()
