@@ -28,10 +28,11 @@ else()
   set(GYROLESS_FULL_CONFDIR "${CMAKE_INSTALL_PREFIX}/etc/gyroless")
 endif()
 
-# One configured copy per prefix, so that installing to two prefixes from one build tree
-# cannot mix them up.
-string(MD5 _tag "${CMAKE_INSTALL_PREFIX}")
-set(_configured "${GYROLESS_UNIT_OUT_DIR}/${_tag}/gyrolessd@.service")
-configure_file("${GYROLESS_UNIT_IN}" "${_configured}" @ONLY)
-file(INSTALL DESTINATION "${_unitdir}" TYPE FILE FILES "${_configured}")
+# A private scratch copy per install run, so that concurrent installs from one build tree (to
+# different prefixes, e.g. parallel tests) cannot mix them up; removed once installed.
+string(RANDOM LENGTH 16 _tag)
+set(_scratch "${GYROLESS_UNIT_OUT_DIR}/install-${_tag}")
+configure_file("${GYROLESS_UNIT_IN}" "${_scratch}/gyrolessd@.service" @ONLY)
+file(INSTALL DESTINATION "${_unitdir}" TYPE FILE FILES "${_scratch}/gyrolessd@.service")
+file(REMOVE_RECURSE "${_scratch}")
 file(INSTALL DESTINATION "${GYROLESS_FULL_CONFDIR}" TYPE FILE FILES "${GYROLESS_EXAMPLE_TOML}")
