@@ -21,6 +21,7 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(spdlog REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(Ceres 2.1 REQUIRED)
 
 if(GYROLESS_BUILD_TESTS)
   enable_testing()
@@ -39,6 +40,7 @@ add_subdirectory(can-protocol) # gyroless::can       CAN frames, CANaerospace, D
 add_subdirectory(socketcan)   # gyroless::socketcan  RAII SocketCAN CAN_RAW sockets (Linux)
 add_subdirectory(config)      # gyroless::config     TOML configuration with line-accurate errors
 add_subdirectory(pipeline)    # gyroless::pipeline   sample files, assembly, estimation, fusion, outputs
+add_subdirectory(calibration) # gyroless::calibration spin-table calibration (Ceres) + gyroless-cal
 # Executables (thin mains)
 add_subdirectory(daemon)      # gyrolessd
 add_subdirectory(hil)         # gyroless-hil

@@ -7,6 +7,8 @@ packages=(
   cmake ninja-build g++ pkg-config
   libeigen3-dev libspdlog-dev libfmt-dev libtomlplusplus-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  # spin-table calibration (calibration/: gyroless-cal)
+  libceres-dev
   # DBC and candump interop tests (an independent decoder), CAN tools
   python3-canmatrix python3-can can-utils
   # libFuzzer targets (CI fuzzes the frame decoder and the log parser)

@@ -1,0 +1,59 @@
+# gyroless::calibration: spin-table calibration with Ceres (docs/calibration.md), and the
+# gyroless-cal tool (a thin main over cli.cpp).
+add_library(gyroless_calibration
+  src/plan.cpp
+  src/recording.cpp
+  src/sha256.cpp
+  src/solver.cpp          # every Ceres AutoDiff residual (slow to compile): keep them here
+  src/report.cpp
+  src/calibration_file.cpp
+  src/simulate.cpp)
+add_library(gyroless::calibration ALIAS gyroless_calibration)
+target_include_directories(gyroless_calibration PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+target_link_libraries(gyroless_calibration
+  PUBLIC gyroless::core gyroless::sim gyroless::can
+  PRIVATE Ceres::ceres spdlog::spdlog tomlplusplus::tomlplusplus)
+gyroless_target_defaults(gyroless_calibration)
+# Ceres' and glog's headers trip our stricter warnings: include them as system headers.
+get_target_property(_ceres_inc Ceres::ceres INTERFACE_INCLUDE_DIRECTORIES)
+if(_ceres_inc)
+  target_include_directories(gyroless_calibration SYSTEM PRIVATE ${_ceres_inc})
+endif()
+
+# GCC 12 at -O2 reports a false -Wnull-dereference inside Eigen's reductions once Ceres' Jet
+# templates are inlined (Eigen/src/Core/Redux.h); only for this file.
+set_source_files_properties(src/solver.cpp PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+
+add_library(gyroless_calibration_cli STATIC src/cli.cpp)
+target_link_libraries(gyroless_calibration_cli
+  PUBLIC gyroless::calibration PRIVATE CLI11::CLI11 spdlog::spdlog)
+target_compile_definitions(gyroless_calibration_cli PRIVATE GYROLESS_VERSION="${PROJECT_VERSION}")
+gyroless_target_defaults(gyroless_calibration_cli)
+# GCC 12 at -O2 reports a false -Wnull-dereference inside CLI11's header-only parser (as in hil/).
+set_source_files_properties(src/cli.cpp PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+
+add_executable(gyroless-cal src/main.cpp)
+target_link_libraries(gyroless-cal PRIVATE gyroless_calibration_cli)
+gyroless_target_defaults(gyroless-cal)
+install(TARGETS gyroless-cal RUNTIME DESTINATION bin)
+
+if(GYROLESS_BUILD_TESTS)
+  gyroless_add_test(calibration_io_test LABELS unit calibration
+    SOURCES tests/io_test.cpp
+    LIBS gyroless::calibration)
+  gyroless_add_test(calibration_fit_test LABELS calibration
+    SOURCES tests/fit_test.cpp
+    LIBS gyroless::calibration gyroless::estimator)
+  if(GYROLESS_SANITIZE)
+    # Under ASan+UBSan (-O1) the multi-seed statistics and the rocket check are the heaviest;
+    # one full-length calibration still runs there.
+    target_compile_definitions(calibration_fit_test PRIVATE GYROLESS_CAL_LIGHT=1)
+  endif()
+  gyroless_add_test(calibration_cli_test LABELS calibration
+    SOURCES tests/cli_test.cpp
+    LIBS gyroless::calibration)
+  target_compile_definitions(calibration_cli_test PRIVATE
+    GYROLESS_CAL_PATH="$<TARGET_FILE:gyroless-cal>")
+  add_dependencies(calibration_cli_test gyroless-cal)
+endif()
