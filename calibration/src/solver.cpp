@@ -212,7 +212,20 @@ CalibrationResult calibrate(const TestPlan& plan, const std::vector<SegmentStati
         d.wv = 2.0 * kPi * geo.frequency_hz[j];
       }
       const int k = ss.basis;
-      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(ss.gram.topLeftCorner(k, k));
+      Eigen::MatrixXd gram = ss.gram.topLeftCorner(k, k);
+      Eigen::MatrixXd moment = ss.moment.topRows(k);
+      if (k == 5 && st.samples > 0) {
+        // Phase-locked sampling (sin theta_j ~ 0): the sin basis carries only the phase
+        // quantisation. Below 5 % of the noise it is dropped, so it cannot pose as information
+        // on k_j (docs/calibration.md, "Sufficient statistics").
+        const double rms_sin = std::sqrt(std::max(0.0, gram(4, 4)) / static_cast<double>(st.samples));
+        if (d.n * d.wv * d.wv * rms_sin < 0.05 * sigma) {
+          gram.row(4).setZero();
+          gram.col(4).setZero();
+          moment.row(4).setZero();
+        }
+      }
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(gram);
       const Eigen::VectorXd lam = eig.eigenvalues();
       const double lmax = lam.maxCoeff();
       int row = 0;
@@ -222,7 +235,7 @@ CalibrationResult calibrate(const TestPlan& plan, const std::vector<SegmentStati
         const Eigen::VectorXd v = eig.eigenvectors().col(j);
         const double sl = std::sqrt(lam[j]);
         d.a.row(row).head(k) = (sl / sigma) * v.transpose();
-        const Eigen::RowVector3d cm = v.transpose() * ss.moment.topRows(k) / (sl * sigma);
+        const Eigen::RowVector3d cm = v.transpose() * moment / (sl * sigma);
         d.c.row(row) = cm;
         d.perp -= cm.transpose().cwiseAbs2();
         ++row;
@@ -448,10 +461,10 @@ CalibrationResult calibrate(const TestPlan& plan, const std::vector<SegmentStati
     std::map<std::string, int> advice;
     int listed = 0;
     for (const auto& [name, adv] : found) {
-      if (listed++ < 40) names += "\n    " + name;
+      if (listed++ < 120) names += "\n    " + name;
       ++advice[adv];
     }
-    if (found.size() > 40) names += fmt::format("\n    ... and {} more", found.size() - 40);
+    if (found.size() > 120) names += fmt::format("\n    ... and {} more", found.size() - 120);
     std::string fixes;
     for (const auto& [adv, count] : advice) fixes += "\n    " + adv;
     fail(CalibrationError::Kind::kUnobservable,

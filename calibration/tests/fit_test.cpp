@@ -86,7 +86,7 @@ constexpr double kBiasLimit = 1e-3 * kStandardGravity;  // 1 mg
 
 TEST(Fit, CandumpRecordingRecoversTheTruthWithinItsSigma) {
   // Full path: simulated candump text -> intake -> statistics -> Ceres -> covariance.
-  const TestPlan plan = make_plan(kLight ? 2.0 : 4.0);
+  const TestPlan plan = make_plan(kLight ? 2.0 : 6.0);
   TruthOptions to;
   to.vibration_sigma = 0.01;
   const TableTruth truth = draw_table_truth(plan, kPaper, 7, 0, to);
@@ -127,10 +127,12 @@ TEST(Fit, CandumpRecordingRecoversTheTruthWithinItsSigma) {
                   5.0 * sigma / std::sqrt(4.0 * static_cast<double>(f.samples)));
     }
   if (!kLight) {
-    EXPECT_LE(e.max_scale_sigma, kScaleLimit / 2.0);
-    EXPECT_LE(e.max_cross_sigma, kAngleLimit / 2.0);
-    EXPECT_LE(e.max_mis_sigma, kAngleLimit / 2.0);
-    EXPECT_LE(e.max_bias_sigma, kBiasLimit / 2.0);
+    // The reported 1 sigma puts 3 sigma inside the limits, and the actual errors of
+    // every parameter are inside them.
+    EXPECT_LE(e.max_scale_sigma, kScaleLimit / 3.0);
+    EXPECT_LE(e.max_cross_sigma, kAngleLimit / 3.0);
+    EXPECT_LE(e.max_mis_sigma, kAngleLimit / 3.0);
+    EXPECT_LE(e.max_bias_sigma, kBiasLimit / 3.0);
     EXPECT_LE(e.max_scale_err, kScaleLimit);
     EXPECT_LE(e.max_cross_err, kAngleLimit);
     EXPECT_LE(e.max_mis_err, kAngleLimit);
@@ -141,6 +143,146 @@ TEST(Fit, CandumpRecordingRecoversTheTruthWithinItsSigma) {
               e.max_abs_z, e.max_scale_err, e.max_cross_err, e.max_mis_err, e.max_bias_err,
               e.max_scale_sigma, e.max_cross_sigma, e.max_mis_sigma, e.max_bias_sigma,
               r.chi2_per_dof(), r.iterations);
+}
+
+TEST(Fit, NormalisedErrorsHaveUnitSpreadOverSeeds) {
+  if (kLight) GTEST_SKIP() << "heavy: not under the sanitizer build";
+  // n normalised errors z = (estimate - truth) / sigma over several seeds. If the sigmas are
+  // right, mean(z) ~ N(0, 1/n) and the sample variance s^2 has mean 1 and standard deviation
+  // sqrt(2/(n-1)); both are checked at 4 sigma.
+  const TestPlan plan = make_plan(2.0);
+  std::vector<double> z;
+  for (std::uint64_t seed = 11; seed < 17; ++seed) {
+    TruthOptions to;
+    to.vibration_sigma = 0.01;
+    const TableTruth truth = draw_table_truth(plan, kPaper, seed, 0, to);
+    TableSimOptions so;
+    so.seed = seed;
+    const CalibrationResult r = calibrate(plan, simulate_statistics(plan, truth, so));
+    const Errors e = compare(r, truth);
+    z.insert(z.end(), e.z.begin(), e.z.end());
+  }
+  const auto n = static_cast<double>(z.size());
+  double mean = 0.0;
+  for (const double v : z) mean += v;
+  mean /= n;
+  double var = 0.0;
+  for (const double v : z) var += (v - mean) * (v - mean);
+  var /= n - 1.0;
+  std::printf("%zu normalised errors: mean %.3f, variance %.3f\n", z.size(), mean, var);
+  EXPECT_LT(std::abs(mean), 4.0 / std::sqrt(n));
+  EXPECT_NEAR(var, 1.0, 4.0 * std::sqrt(2.0 / (n - 1.0)));
+}
+
+TEST(Fit, OneMountIsUnobservableAndSaysWhichMountToAdd) {
+  const TestPlan plan = make_plan(0.5, 1, 1);
+  const TableTruth truth = draw_table_truth(plan, kPaper, 3, 0);
+  TableSimOptions so;
+  try {
+    calibrate(plan, simulate_statistics(plan, truth, so));
+    FAIL() << "a one-mount plan must not calibrate";
+  } catch (const CalibrationError& e) {
+    EXPECT_EQ(e.kind(), CalibrationError::Kind::kUnobservable);
+    const std::string w = e.what();
+    EXPECT_NE(w.find("sensitivity S[xx]"), std::string::npos) << w;  // the x column
+    EXPECT_NE(w.find("cluster x axis across the table axis"), std::string::npos) << w;
+  }
+}
+
+TEST(Fit, VerticalAxisIsUnobservable) {
+  const TestPlan plan = make_plan(0.5, 1, 3, 0.0);
+  const TableTruth truth = draw_table_truth(plan, kPaper, 3, 0);
+  try {
+    calibrate(plan, simulate_statistics(plan, truth, TableSimOptions{}));
+    FAIL() << "a vertical table axis must not calibrate";
+  } catch (const CalibrationError& e) {
+    EXPECT_EQ(e.kind(), CalibrationError::Kind::kUnobservable);
+    EXPECT_NE(std::string(e.what()).find("tilt the table axis"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Fit, StaticOnlyPlanCannotSeeTheVibrationOrTheOffsets) {
+  const TestPlan plan = make_plan(0.5, 1, 3, kPi / 2.0, {});
+  const TableTruth truth = draw_table_truth(plan, kPaper, 3, 0);
+  try {
+    calibrate(plan, simulate_statistics(plan, truth, TableSimOptions{}));
+    FAIL() << "a plan without rotation must not calibrate";
+  } catch (const CalibrationError& e) {
+    EXPECT_EQ(e.kind(), CalibrationError::Kind::kUnobservable);
+    const std::string w = e.what();
+    EXPECT_NE(w.find("vibration amplitude x frequency"), std::string::npos) << w;
+    EXPECT_NE(w.find("add rotating segments"), std::string::npos) << w;
+  }
+}
+
+struct RateRms {
+  Vec3 rms{Vec3::Zero()};
+  int used{0};
+};
+
+RateRms run_gls(const sim::SimulatedRun& run, const ClusterGeometry& geometry,
+                const SensorUncertainty& u, const ClusterCalibration* cal) {
+  EstimatorOptions o;
+  o.sensor = u;
+  auto est = make_estimator(Method::kGLS, geometry, o);
+  RateRms out;
+  Vec3 hint = Vec3::Zero();
+  bool have_hint = false;
+  for (std::size_t k = 0; k < run.truth.size(); ++k) {
+    ClusterSample s;
+    s.t = run.truth[k].t;
+    s.y = run.samples[k][0];
+    if (cal) cal->correct(s.y);
+    s.phase_rad = geometry.phase_at(s.t);
+    const Estimate e = est->update(s, have_hint ? &hint : nullptr);
+    if (!e.usable()) continue;
+    hint = e.w;
+    have_hint = true;
+    out.rms += (e.w - run.truth[k].w_b).cwiseAbs2();
+    ++out.used;
+  }
+  out.rms = (out.rms / std::max(out.used, 1)).cwiseSqrt();
+  return out;
+}
+
+TEST(Fit, RocketRatesAfterCalibrationMatchErrorFreeSensors) {
+  if (kLight) GTEST_SKIP() << "heavy: not under the sanitizer build";
+  // The same sensors (the same draws of sim's error model) on the table and on the rocket.
+  const std::vector<sim::SimCluster> clusters = sim::figure2_layout(1);
+  const std::uint64_t seed = 5;
+  StandardPlanOptions po;
+  po.cluster_id = clusters[0].id;
+  po.segment_s = 4.0;
+  TestPlan plan = parse_plan_text(format_plan(standard_plan(po)), "plan.toml");
+  plan.geometry = clusters[0].geometry;
+  const TableTruth truth = draw_table_truth(plan, kPaper, seed, 0);
+  TableSimOptions so;
+  so.seed = seed;
+  const CalibrationResult r = calibrate(plan, simulate_statistics(plan, truth, so));
+  const ClusterCalibration cal = to_cluster_calibration(r, "", "");
+
+  const sim::RocketTrajectory traj(sim::RocketParams{}, sim::LaunchConditions{}, 0.25);
+  const auto with_errors = sim::simulate(traj, clusters, kPaper, seed, 0, 2000.0, 0.25);
+  for (std::size_t i = 0; i < kSensors; ++i)  // the rocket flies the calibrated sensors
+    ASSERT_TRUE(with_errors.errors[0].sensors[i].scale.isApprox(truth.sensitivity[i]));
+  const sim::ErrorModel clean_model = sim::ErrorModel::with(
+      sim::ErrorSwitches::only(sim::ErrorSource::kNoise).with(sim::ErrorSource::kQuantization));
+  const auto clean = sim::simulate(traj, clusters, clean_model, seed, 0, 2000.0, 0.25);
+
+  const ClusterGeometry& g = clusters[0].geometry;
+  const RateRms free = run_gls(clean, g, sim::assumed_uncertainty(clean_model), nullptr);
+  const RateRms raw = run_gls(with_errors, g, sim::assumed_uncertainty(kPaper), nullptr);
+  const RateRms calibrated =
+      run_gls(with_errors, cal.corrected_geometry(g),
+              cal.residual_uncertainty(sim::assumed_uncertainty(kPaper)), &cal);
+  std::printf("rate RMS (rad/s) p q r: error-free %.4f %.4f %.4f | uncalibrated %.4f %.4f %.4f "
+              "| calibrated %.4f %.4f %.4f\n",
+              free.rms.x(), free.rms.y(), free.rms.z(), raw.rms.x(), raw.rms.y(), raw.rms.z(),
+              calibrated.rms.x(), calibrated.rms.y(), calibrated.rms.z());
+  ASSERT_GT(calibrated.used, 400);
+  for (int a = 0; a < 3; ++a) EXPECT_LE(calibrated.rms[a], 1.5 * free.rms[a]) << "axis " << a;
+  EXPECT_GE(raw.rms.y(), 10.0 * calibrated.rms.y());
+  EXPECT_GE(raw.rms.z(), 10.0 * calibrated.rms.z());
 }
 
 }  // namespace
