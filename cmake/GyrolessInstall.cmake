@@ -103,5 +103,12 @@ if(GYROLESS_BUILD_TESTS)
   add_test(NAME systemd_analyze_verify
            COMMAND ${PROJECT_SOURCE_DIR}/systemd/tests/analyze_verify.sh
                    ${CMAKE_COMMAND} ${PROJECT_BINARY_DIR})
-  set_tests_properties(systemd_analyze_verify PROPERTIES LABELS "packaging" TIMEOUT 120)
+  set_tests_properties(systemd_analyze_verify PROPERTIES LABELS "packaging" TIMEOUT 120
+                       SKIP_RETURN_CODE 77)
+  # cpack -G DEB into a temporary directory: control fields, conffiles, file list, the unit.
+  add_test(NAME systemd_deb_package
+           COMMAND ${PROJECT_SOURCE_DIR}/systemd/tests/deb_package.sh
+                   ${PROJECT_BINARY_DIR} ${_gyroless_have_cal})
+  set_tests_properties(systemd_deb_package PROPERTIES LABELS "packaging" TIMEOUT 300
+                       SKIP_RETURN_CODE 77)
 endif()
