@@ -15,8 +15,9 @@ packages=(
   clang-14 libclang-rt-14-dev
   # the QEMU guest that gives HIL tests a real vcan where the host kernel has none
   qemu-system-x86 busybox-static cpio
-  # packaging: systemd-analyze verify of the unit, dpkg-shlibdeps for the .deb's Depends
-  systemd dpkg-dev
+  # packaging: systemd-analyze verify of the unit, dpkg-shlibdeps for the .deb's Depends,
+  # strace for the check of the unit's system-call filter against the daemon
+  systemd dpkg-dev strace
 )
 
 missing=()
