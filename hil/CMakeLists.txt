@@ -2,11 +2,13 @@
 add_library(gyroless_hil src/scenario.cpp src/output.cpp src/simulate_command.cpp
   src/csv_table.cpp src/compare.cpp src/compare_command.cpp src/capture.cpp src/plot.cpp
   src/process.cpp src/progress.cpp src/pacing.cpp src/replay_command.cpp src/can_sink.cpp
-  src/study_command.cpp)
+  src/study_command.cpp src/fault.cpp src/run_command.cpp)
+target_compile_definitions(gyroless_hil PRIVATE GYROLESS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_library(gyroless::hil ALIAS gyroless_hil)
 target_include_directories(gyroless_hil PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
-target_link_libraries(gyroless_hil PUBLIC gyroless::sim gyroless::can PRIVATE CLI11::CLI11 spdlog::spdlog)
+target_link_libraries(gyroless_hil PUBLIC gyroless::sim gyroless::can PRIVATE CLI11::CLI11 spdlog::spdlog
+  tomlplusplus::tomlplusplus)
 gyroless_target_defaults(gyroless_hil)
 # replay sends through gyroless::socketcan; OFF falls back to a minimal CAN_RAW socket of our own.
 option(GYROLESS_HIL_USE_SOCKETCAN "gyroless-hil replay sends through gyroless::socketcan" ON)
@@ -36,6 +38,10 @@ if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(hil_test LABELS unit SOURCES tests/hil_test.cpp
     LIBS gyroless::hil tomlplusplus::tomlplusplus)
   gyroless_add_test(hil_compare_test LABELS unit SOURCES tests/compare_test.cpp
+    LIBS gyroless::hil)
+  gyroless_add_test(hil_pacing_test LABELS unit SOURCES tests/pacing_test.cpp
+    LIBS gyroless::hil)
+  gyroless_add_test(hil_fault_test LABELS unit SOURCES tests/fault_test.cpp
     LIBS gyroless::hil)
   gyroless_add_test(hil_simulate_test LABELS unit SOURCES tests/simulate_e2e_test.cpp
     LIBS gyroless::core tomlplusplus::tomlplusplus)

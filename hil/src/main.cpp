@@ -2,6 +2,7 @@
 // replay, study, run (docs/hil.md).
 #include "gyroless/hil/compare.hpp"
 #include "gyroless/hil/replay.hpp"
+#include "gyroless/hil/run.hpp"
 #include "gyroless/hil/simulate.hpp"
 #include "gyroless/hil/study.hpp"
 
@@ -25,6 +26,9 @@ int main(int argc, char** argv) {
   CLI::App* compare_cmd = gyroless::hil::add_compare_command(app, compare);
   gyroless::hil::ReplayOptions replay;
   CLI::App* replay_cmd = gyroless::hil::add_replay_command(app, replay);
+  gyroless::hil::RunOptions run;
+  CLI::App* run_cmd = gyroless::hil::add_run_command(app, run);
+  run.argv.assign(argv, argv + argc);
   gyroless::hil::StudyOptions study;
   CLI::App* study_cmd = gyroless::hil::add_study_command(app, study);
 
@@ -39,5 +43,6 @@ int main(int argc, char** argv) {
   if (compare_cmd->parsed()) return gyroless::hil::run_compare(compare);
   if (replay_cmd->parsed()) return gyroless::hil::run_replay(replay);
   if (study_cmd->parsed()) return gyroless::hil::run_study(study);
+  if (run_cmd->parsed()) return gyroless::hil::run_run(run);
   return gyroless::hil::kExitUsage;
 }

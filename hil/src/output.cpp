@@ -175,8 +175,20 @@ SampleLogEncoder::SampleLogEncoder(const CanToml& can)
     : iface_(can.interface),
       scale_(can::ChannelScale::uniform(can.adc_bits, can.adc_range_v, can.sensitivity_v_per_g)) {}
 
+void append_record(std::string& out, const can::LogRecord& r) {
+  char line[can::kMaxCandumpLine];
+  const std::size_t len = can::format_candump_line(r, line);
+  out.append(line, len);
+  out += '\n';
+}
+
 void SampleLogEncoder::append(std::string& out, std::size_t k, double t, std::uint16_t id,
                               const Vec3& phase_rad, const Channels& y) {
+  append_record(out, record(k, t, id, phase_rad, y));
+}
+
+can::LogRecord SampleLogEncoder::record(std::size_t k, double t, std::uint16_t id,
+                                        const Vec3& phase_rad, const Channels& y) {
   can::SamplePayload p;
   p.counter = static_cast<std::uint16_t>(k & 0xFFFFu);
   const double us = std::round(t * 1e6);
@@ -204,11 +216,8 @@ void SampleLogEncoder::append(std::string& out, std::size_t k, double t, std::ui
   r.timestamp_us = ts;
   r.set_interface(iface_);
   r.frame = can::make_sample_frame(id, p);
-  char line[can::kMaxCandumpLine];
-  const std::size_t len = can::format_candump_line(r, line);
-  out.append(line, len);
-  out += '\n';
   ++frames_;
+  return r;
 }
 
 }  // namespace gyroless::hil

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <optional>
 #include <string>
 
 namespace gyroless::hil {
@@ -110,6 +111,31 @@ CLI::App* add_simulate_command(CLI::App& app, SimulateOptions& o) {
                                    "Saturation range of every sensor, m/s^2, when saturation "
                                    "is on (default the ADC range, 245.17 = 25 g)")
       ->check(number_check(false));
+  cmd->add_option_function<std::string>(
+         "--fault", [&o](const std::string& v) { o.fault.kind = *parse_fault(v); },
+         "Fault scenario (docs/hil.md): none, stuck, saturated, silent, corrupt, repeat, "
+         "reorder, burst, link-down; expect.toml states the outcome gyroless-hil run checks")
+      ->check(CLI::IsMember({"none", "stuck", "saturated", "silent", "corrupt", "repeat",
+                             "reorder", "burst", "link-down"}))
+      ->type_name("KIND")
+      ->default_str("none");
+  cmd->add_option("--fault-cluster", o.fault.cluster, "Cluster id the fault hits")
+      ->default_val(1);
+  cmd->add_option("--fault-sensor", o.fault.sensor,
+                  "stuck / saturated: sensor 0..6 (F0 F1 F2 F3 V1 V2 V3)")
+      ->check(CLI::Range(0, 6))
+      ->default_val(1);
+  cmd->add_option("--fault-start", o.fault.start_s, "Fault start, s of flight time")
+      ->check(number_check(true))
+      ->default_val(0.1);
+  cmd->add_option("--fault-end", o.fault.end_s,
+                  "Fault end, s (saturated, silent, burst, link-down)")
+      ->check(number_check(true))
+      ->default_val(0.15);
+  cmd->add_option("--fault-count", o.fault.count,
+                  "corrupt / repeat / reorder: frames (pairs) affected, 5 samples apart")
+      ->check(CLI::Range(1, 100000))
+      ->default_val(10);
   cmd->add_option("--tilt-deg", o.tilt_deg, "spin-table: spin axis tilt from the vertical, deg")
       ->default_val(0.0);
   cmd->add_option("--offset-m", o.offset_m,
@@ -141,6 +167,28 @@ int run_simulate(const SimulateOptions& o) {
     if (!probe.set_interface(o.can_iface)) {
       spdlog::error("simulate: --can-iface \"{}\" is not an interface name (1..15 characters, "
                     "no spaces or parentheses)", o.can_iface);
+      return kExitUsage;
+    }
+  }
+  const FaultOptions& fault = o.fault;
+  std::size_t fault_index = sc.clusters.size();  // index of the faulty cluster
+  if (fault.kind != FaultKind::kNone) {
+    for (std::size_t c = 0; c < sc.clusters.size(); ++c)
+      if (sc.clusters[c].id == fault.cluster) fault_index = c;
+    if (fault_index == sc.clusters.size()) {
+      spdlog::error("simulate: --fault-cluster {}: no such cluster (ids 1..{})", fault.cluster,
+                    sc.clusters.size());
+      return kExitUsage;
+    }
+    if (!(fault.start_s < fault.end_s) || fault.start_s >= sc.duration_s) {
+      spdlog::error("simulate: the fault window [{}, {}) s must have start < end and start "
+                    "within the flight ({} s)", fault.start_s, fault.end_s, sc.duration_s);
+      return kExitUsage;
+    }
+    if ((fault.kind == FaultKind::kSilent || fault.kind == FaultKind::kSaturated) &&
+        sc.clusters.size() < 2) {
+      spdlog::error("simulate: --fault {} needs at least 2 clusters (the others carry on)",
+                    to_string(fault.kind));
       return kExitUsage;
     }
   }
@@ -180,6 +228,10 @@ int run_simulate(const SimulateOptions& o) {
     truth.write(buf);
 
     std::vector<Channels> measured(sc.clusters.size());
+    std::vector<can::LogRecord> records;
+    LogFaultInjector injector(fault);
+    std::optional<Channels> stuck_value;
+    std::uint64_t silent_instants = 0;
     std::string truth_buf;
     std::size_t next_report = 1;
     for (std::size_t k = 0; k < n; ++k) {
@@ -187,12 +239,27 @@ int run_simulate(const SimulateOptions& o) {
       const sim::BodyState b = simulator.step(t, measured);
       buf.clear();
       log_buf.clear();
+      records.clear();
+      const bool in_window = t >= fault.start_s && t < fault.end_s;
+      if (fault.kind == FaultKind::kStuck && t >= fault.start_s) {
+        if (!stuck_value) stuck_value = measured[fault_index];
+        measured[fault_index].segment<3>(3 * fault.sensor) =
+            stuck_value->segment<3>(3 * fault.sensor);
+      }
+      if (fault.kind == FaultKind::kSaturated && in_window)  // far beyond the ADC's range
+        measured[fault_index][3 * fault.sensor] = 4.0 * sc.errors.adc.range_mps2();
       for (std::size_t c = 0; c < measured.size(); ++c) {
+        if (fault.kind == FaultKind::kSilent && in_window && c == fault_index) {
+          ++silent_instants;
+          continue;
+        }
         append_sample_row(buf, t, sc.clusters[c].id, measured[c]);
         // The nominal drive phase at the stamp: what the CSV replay computes from config.toml.
-        encoder.append(log_buf, k, t, sc.clusters[c].id, sc.clusters[c].geometry.phase_at(t),
-                       measured[c]);
+        records.push_back(encoder.record(k, t, sc.clusters[c].id,
+                                         sc.clusters[c].geometry.phase_at(t), measured[c]));
       }
+      injector.apply(t, records);
+      for (const can::LogRecord& r : records) append_record(log_buf, r);
       samples.write(buf);
       log.write(log_buf);
       truth_buf.clear();
@@ -215,6 +282,19 @@ int run_simulate(const SimulateOptions& o) {
     config.write(
         config_toml(sc.clusters, sim::assumed_uncertainty(sc.errors), comment, &can_toml));
 
+    const Expectation expect = make_expectation(
+        to_string(o.scenario), fault, static_cast<int>(sc.clusters.size()), sc.duration_s,
+        sc.rate_hz, injector.corrupted(), injector.repeated(), injector.reordered(),
+        encoder.saturated_frames(), silent_instants, 0.05, 100);
+    AtomicFile expect_file(dir / "expect.toml");
+    expect_file.write(expectation_toml(expect));
+    expect_file.commit();
+    if (fault.kind != FaultKind::kNone)
+      spdlog::info("simulate: fault {} on cluster {}: {} corrupted, {} repeated, {} reordered, "
+                   "{} burst frames, {} saturated frames",
+                   to_string(fault.kind), fault.cluster, injector.corrupted(),
+                   injector.repeated(), injector.reordered(), injector.burst_frames(),
+                   encoder.saturated_frames());
     samples.commit();
     log.commit();
     truth.commit();

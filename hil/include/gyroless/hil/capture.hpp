@@ -16,6 +16,7 @@
 #include <istream>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace gyroless::hil {
 
@@ -37,6 +38,7 @@ struct CaptureResult {
   std::uint64_t out_of_order{0};   // rate-state frames older than the previous one (dropped)
   std::uint64_t counter_gaps{0};   // rate-state frames lost, by their counter
   std::optional<can::Health> last_health;
+  std::vector<int> clusters_fused;  // per rate-state row of rates_csv
   double first_log_s{0.0};         // candump timestamps of the first and last output frame
   double last_log_s{0.0};
   bool read_error{false};

@@ -1,6 +1,7 @@
 // Files written by gyroless-hil: atomic replacement, CSV rows, config.toml (pinned schema).
 #pragma once
 
+#include "gyroless/can/candump.hpp"
 #include "gyroless/can/intake.hpp"
 #include "gyroless/core/sensor_model.hpp"
 #include "gyroless/core/types.hpp"
@@ -71,6 +72,9 @@ struct CanToml {
 std::string config_toml(const std::vector<sim::SimCluster>& clusters, const SensorUncertainty& u,
                         const std::vector<std::string>& comment, const CanToml* can = nullptr);
 
+/// Appends the candump line of `r` (with newline).
+void append_record(std::string& out, const can::LogRecord& r);
+
 /// samples.log lines: one CAN FD sample frame per cluster sample (docs/simulator.md).
 /// Counts = round(y / lsb) with the ADC of `can`; a value beyond the ADC range (or not finite)
 /// is clipped to the rail and its sensor's saturation status bit is set.
@@ -81,6 +85,9 @@ class SampleLogEncoder {
   /// drive phase `phase_rad` (V1 V2 V3) and the outputs y (m/s^2).
   void append(std::string& out, std::size_t k, double t, std::uint16_t id, const Vec3& phase_rad,
               const Channels& y);
+  /// The same frame as a record (counted like append()).
+  can::LogRecord record(std::size_t k, double t, std::uint16_t id, const Vec3& phase_rad,
+                        const Channels& y);
   std::uint64_t frames() const noexcept { return frames_; }
   std::uint64_t saturated_frames() const noexcept { return saturated_frames_; }
   std::uint64_t clipped_counts() const noexcept { return clipped_; }

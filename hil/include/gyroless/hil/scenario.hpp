@@ -1,6 +1,7 @@
 // Scenarios of `gyroless-hil simulate`: options -> trajectory, clusters and error model.
 #pragma once
 
+#include "gyroless/hil/fault.hpp"
 #include "gyroless/sim/cluster_layout.hpp"
 #include "gyroless/sim/error_model.hpp"
 #include "gyroless/sim/trajectory.hpp"
@@ -39,6 +40,7 @@ struct SimulateOptions {
   double tilt_deg{0.0};                    // spin table: spin axis from the vertical
   std::vector<double> offset_m{0, 0, 0};   // spin table: reference point from the axis
   std::vector<double> attitude_deg{0, 0, 0};  // static: roll, pitch, yaw
+  FaultOptions fault;                          // --fault and its parameters
 };
 
 /// Thrown for option values that are well-formed but unusable (exit code 64).

@@ -1,0 +1,286 @@
+#include "gyroless/hil/fault.hpp"
+
+#include "gyroless/can/ids.hpp"
+#include "gyroless/hil/output.hpp"
+
+#include <spdlog/fmt/fmt.h>
+#include <toml++/toml.h>
+
+#include <cmath>
+#include <stdexcept>
+
+namespace gyroless::hil {
+
+std::optional<FaultKind> parse_fault(std::string_view n) noexcept {
+  if (n == "none") return FaultKind::kNone;
+  if (n == "stuck") return FaultKind::kStuck;
+  if (n == "saturated") return FaultKind::kSaturated;
+  if (n == "silent") return FaultKind::kSilent;
+  if (n == "corrupt") return FaultKind::kCorrupt;
+  if (n == "repeat") return FaultKind::kRepeat;
+  if (n == "reorder") return FaultKind::kReorder;
+  if (n == "burst") return FaultKind::kBurst;
+  if (n == "link-down") return FaultKind::kLinkDown;
+  return std::nullopt;
+}
+
+const char* to_string(FaultKind k) noexcept {
+  switch (k) {
+    case FaultKind::kNone: return "none";
+    case FaultKind::kStuck: return "stuck";
+    case FaultKind::kSaturated: return "saturated";
+    case FaultKind::kSilent: return "silent";
+    case FaultKind::kCorrupt: return "corrupt";
+    case FaultKind::kRepeat: return "repeat";
+    case FaultKind::kReorder: return "reorder";
+    case FaultKind::kBurst: return "burst";
+    case FaultKind::kLinkDown: return "link-down";
+  }
+  return "?";
+}
+
+void LogFaultInjector::apply(double t, std::vector<can::LogRecord>& frames) {
+  const FaultKind k = f_.kind;
+  if (k == FaultKind::kBurst) {
+    if (t >= f_.start_s && t < f_.end_s) {
+      burst_credit_ += kFullBusFramesPerSecond * (t - last_t_);
+      const std::uint64_t ts = frames.empty() ? 0 : frames.back().timestamp_us;
+      while (burst_credit_ >= 1.0) {
+        can::LogRecord r = frames.empty() ? can::LogRecord{} : frames.back();
+        r.timestamp_us = ts;
+        r.frame = can::Frame{};
+        r.frame.id = kBurstId;
+        r.frame.extended = true;
+        r.frame.fd = true;
+        r.frame.len = 64;
+        for (std::size_t i = 0; i < 64; ++i)
+          r.frame.data[i] = static_cast<std::uint8_t>((burst_ + i) & 0xFF);
+        frames.push_back(r);
+        ++burst_;
+        burst_credit_ -= 1.0;
+      }
+    }
+    last_t_ = t;
+    return;
+  }
+  if (k != FaultKind::kCorrupt && k != FaultKind::kRepeat && k != FaultKind::kReorder) return;
+  // The cluster's frame at this instant.
+  std::size_t idx = frames.size();
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const can::IdInfo info = can::classify(frames[i].frame);
+    if (info.type == can::FrameType::kSample && info.source == f_.cluster) idx = i;
+  }
+  if (held_) {  // reorder: the held frame goes after this instant's one
+    can::LogRecord h = *held_;
+    held_.reset();
+    if (idx < frames.size()) {
+      h.timestamp_us = frames[idx].timestamp_us;  // keep the log's stamps in order
+      frames.insert(frames.begin() + static_cast<std::ptrdiff_t>(idx) + 1, h);
+    } else {
+      frames.push_back(h);
+    }
+    ++reordered_;
+    return;
+  }
+  if (t < f_.start_s || idx == frames.size()) return;
+  const std::uint64_t done = corrupted_ + repeated_ + reordered_;
+  if (done >= static_cast<std::uint64_t>(f_.count)) return;
+  if (instants_++ % 5 != 0) return;
+  switch (k) {
+    case FaultKind::kCorrupt:
+      frames[idx].frame.data[20] ^= 0x5A;  // a count byte: only the CRC can tell
+      ++corrupted_;
+      break;
+    case FaultKind::kRepeat:
+      frames.insert(frames.begin() + static_cast<std::ptrdiff_t>(idx) + 1, frames[idx]);
+      ++repeated_;
+      break;
+    case FaultKind::kReorder:
+      held_ = frames[idx];
+      frames.erase(frames.begin() + static_cast<std::ptrdiff_t>(idx));
+      break;
+    default: break;
+  }
+}
+
+Expectation make_expectation(const std::string& scenario, const FaultOptions& f, int clusters,
+                             double duration_s, double rate_hz, std::uint64_t corrupted,
+                             std::uint64_t repeated, std::uint64_t reordered,
+                             std::uint64_t saturated_frames, std::uint64_t silent_instants,
+                             double stale_timeout_s, int max_counter_gap) {
+  Expectation e;
+  e.scenario = scenario;
+  e.fault = f;
+  e.clusters = clusters;
+  e.duration_s = duration_s;
+  e.rate_hz = rate_hz;
+  // Two samples of margin around every edge (the fusion deadline, the edge instant itself).
+  const double m = 2.0 / rate_hz;
+  // Accuracy: the fused GLS estimate must beat the paper's closed form on a single cluster
+  // (README, "Accuracy": RMS 1.97 rad/s on p, 0.48 on q and r at 15 rev/s), rounded up: the
+  // bound holds with one cluster and any number more.
+  const std::vector<std::pair<std::string, double>> bounds = {{"p", 2.0}, {"q", 0.5}, {"r", 0.5}};
+  e.accuracy.push_back({0.0, duration_s + 1.0, bounds});
+  e.fused.push_back({0.0, duration_s + 1.0, clusters, 0.9});
+  switch (f.kind) {
+    case FaultKind::kNone: break;
+    case FaultKind::kStuck:
+      e.accuracy.front() = {0.0, f.start_s, bounds};
+      e.notes.push_back("A stuck sensor passes every frame check: nothing is rejected and the "
+                        "cluster stays fused (the estimate after the fault start is not bounded).");
+      break;
+    case FaultKind::kSaturated:
+      e.rejected.emplace_back("saturated", saturated_frames);
+      e.fused = {{0.0, f.start_s - m, clusters, 0.9},
+                 {f.start_s + m, f.end_s - m, clusters - 1, 0.95},
+                 {f.end_s + m, duration_s + 1.0, clusters, 0.9}};
+      break;
+    case FaultKind::kSilent:
+      e.fused = {{0.0, f.start_s - m, clusters, 0.9},
+                 {f.start_s + m, f.end_s - m, clusters - 1, 0.95},
+                 {f.end_s + m, duration_s + 1.0, clusters, 0.9}};
+      // The first frame after the silence advances the counter by silent_instants + 1: beyond
+      // [can] max_counter_gap it is rejected as counter-jump (and the intake resynchronises).
+      if (silent_instants + 1 > static_cast<std::uint64_t>(max_counter_gap))
+        e.rejected.emplace_back("counter-jump", 1);
+      e.notes.push_back(fmt::format("Cluster {} is silent for {} s: stale after the daemon's "
+                                    "stale timeout ({} s) if that is shorter.",
+                                    f.cluster, f.end_s - f.start_s, stale_timeout_s));
+      break;
+    case FaultKind::kCorrupt: e.rejected.emplace_back("bad-crc", corrupted); break;
+    case FaultKind::kRepeat: e.rejected.emplace_back("counter-repeat", repeated); break;
+    case FaultKind::kReorder: e.rejected.emplace_back("counter-jump", reordered); break;
+    case FaultKind::kBurst:
+      e.notes.push_back("Burst frames are foreign: ignored, never rejected; the estimates go on.");
+      break;
+    case FaultKind::kLinkDown:
+      e.actions.push_back({f.start_s, "link-down"});
+      e.actions.push_back({f.end_s, "link-up"});
+      e.gaps.push_back({f.start_s + 5.0 * m, f.end_s - 5.0 * m, 0.05});
+      e.fused = {{0.0, f.start_s - m, clusters, 0.9},
+                 {f.end_s + 0.05, duration_s + 1.0, clusters, 0.9}};
+      e.min_estimates_share = 0.9 * (1.0 - (f.end_s - f.start_s) / duration_s);
+      // Like a silence of every cluster: the first frame back may be a counter-jump, one per
+      // cluster; which frames are lost depends on timing, so this is a bound, not a count.
+      e.rejected_slack = static_cast<std::uint64_t>(clusters);
+      e.notes.push_back("Frames sent while the interface is down are lost (ENETDOWN); the "
+                        "daemon must survive and resume within 50 ms of the interface coming up.");
+      break;
+  }
+  for (const auto& [kind, n] : e.rejected) e.rejected_total += n;
+  return e;
+}
+
+namespace {
+
+std::string num(double v) {
+  std::string s;
+  append_toml_float(s, v);
+  return s;
+}
+
+}  // namespace
+
+std::string expectation_toml(const Expectation& e) {
+  std::string o = "# Expected outcome of this scenario; `gyroless-hil run` checks it (docs/hil.md).\n";
+  o += fmt::format("scenario = \"{}\"\nfault = \"{}\"\nfault_cluster = {}\nfault_sensor = {}\n"
+                   "fault_start_s = {}\nfault_end_s = {}\nfault_count = {}\nclusters = {}\n"
+                   "duration_s = {}\nrate_hz = {}\nmin_estimates_share = {}\n"
+                   "rejected_total = {}\nrejected_slack = {}\n",
+                   e.scenario, to_string(e.fault.kind), e.fault.cluster, e.fault.sensor,
+                   num(e.fault.start_s), num(e.fault.end_s), e.fault.count, e.clusters,
+                   num(e.duration_s), num(e.rate_hz), num(e.min_estimates_share),
+                   e.rejected_total, e.rejected_slack);
+  o += "notes = [";
+  for (std::size_t i = 0; i < e.notes.size(); ++i)
+    o += fmt::format("{}\"{}\"", i ? ", " : "", e.notes[i]);
+  o += "]\n\n[rejected]              # frames the daemon must reject, by kind (exactly)\n";
+  for (const auto& [k, n] : e.rejected) o += fmt::format("{} = {}\n", k, n);
+  for (const auto& w : e.fused)
+    o += fmt::format("\n[[fused]]               # estimates in [from_s, to_s) fusing `clusters`\n"
+                     "from_s = {}\nto_s = {}\nclusters = {}\nmin_share = {}\n",
+                     num(w.from_s), num(w.to_s), w.clusters, num(w.min_share));
+  for (const auto& g : e.gaps)
+    o += fmt::format("\n[[gap]]                 # at most max_share of the instants have an "
+                     "estimate\nfrom_s = {}\nto_s = {}\nmax_share = {}\n",
+                     num(g.from_s), num(g.to_s), num(g.max_share));
+  for (const auto& a : e.accuracy) {
+    o += fmt::format("\n[[accuracy]]            # RMS error limits over [from_s, to_s)\n"
+                     "from_s = {}\nto_s = {}\n",
+                     num(a.from_s), num(a.to_s));
+    for (const auto& [axis, v] : a.max_rms) o += fmt::format("max_rms_{} = {}\n", axis, num(v));
+  }
+  for (const auto& a : e.actions)
+    o += fmt::format("\n[[action]]              # done by run at this log time\nat_s = {}\n"
+                     "what = \"{}\"\n",
+                     num(a.at_s), a.what);
+  return o;
+}
+
+Expectation load_expectation(const std::string& path) {
+  toml::table t;
+  try {
+    t = toml::parse_file(path);
+  } catch (const toml::parse_error& err) {
+    throw std::runtime_error(fmt::format("{}:{}:{}: {}", path, err.source().begin.line,
+                                         err.source().begin.column, err.description()));
+  }
+  const auto need_num = [&](const toml::node_view<toml::node>& n, const std::string& what) {
+    const auto v = n.value<double>();
+    if (!v) throw std::runtime_error(path + ": missing or non-numeric " + what);
+    return *v;
+  };
+  Expectation e;
+  e.scenario = t["scenario"].value_or(std::string());
+  const auto fk = parse_fault(t["fault"].value_or(std::string("none")));
+  if (!fk) throw std::runtime_error(path + ": unknown fault");
+  e.fault.kind = *fk;
+  e.fault.cluster = t["fault_cluster"].value_or(1);
+  e.fault.sensor = t["fault_sensor"].value_or(1);
+  e.fault.start_s = t["fault_start_s"].value_or(0.0);
+  e.fault.end_s = t["fault_end_s"].value_or(0.0);
+  e.fault.count = t["fault_count"].value_or(0);
+  e.clusters = t["clusters"].value_or(0);
+  e.duration_s = need_num(t["duration_s"], "duration_s");
+  e.rate_hz = need_num(t["rate_hz"], "rate_hz");
+  e.min_estimates_share = t["min_estimates_share"].value_or(0.9);
+  e.rejected_total = static_cast<std::uint64_t>(t["rejected_total"].value_or(std::int64_t{0}));
+  e.rejected_slack = static_cast<std::uint64_t>(t["rejected_slack"].value_or(std::int64_t{0}));
+  if (const toml::table* r = t["rejected"].as_table())
+    for (const auto& [k, v] : *r)
+      e.rejected.emplace_back(std::string(k.str()),
+                              static_cast<std::uint64_t>(v.value_or(std::int64_t{0})));
+  if (const toml::array* a = t["fused"].as_array())
+    for (const auto& n : *a) {
+      const toml::table& w = *n.as_table();
+      e.fused.push_back({w["from_s"].value_or(0.0), w["to_s"].value_or(0.0),
+                         w["clusters"].value_or(0), w["min_share"].value_or(0.9)});
+    }
+  if (const toml::array* a = t["gap"].as_array())
+    for (const auto& n : *a) {
+      const toml::table& w = *n.as_table();
+      e.gaps.push_back({w["from_s"].value_or(0.0), w["to_s"].value_or(0.0),
+                        w["max_share"].value_or(0.05)});
+    }
+  if (const toml::array* a = t["accuracy"].as_array())
+    for (const auto& n : *a) {
+      const toml::table& w = *n.as_table();
+      Expectation::Accuracy acc{w["from_s"].value_or(0.0), w["to_s"].value_or(0.0), {}};
+      for (const auto& [k, v] : w) {
+        const std::string key(k.str());
+        if (key.rfind("max_rms_", 0) == 0)
+          acc.max_rms.emplace_back(key.substr(8), v.value_or(0.0));
+      }
+      e.accuracy.push_back(acc);
+    }
+  if (const toml::array* a = t["action"].as_array())
+    for (const auto& n : *a) {
+      const toml::table& w = *n.as_table();
+      e.actions.push_back({w["at_s"].value_or(0.0), w["what"].value_or(std::string())});
+    }
+  if (const toml::array* a = t["notes"].as_array())
+    for (const auto& n : *a) e.notes.push_back(n.value_or(std::string()));
+  return e;
+}
+
+}  // namespace gyroless::hil
