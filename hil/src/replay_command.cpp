@@ -103,7 +103,9 @@ ReplayOutcome replay_log(const ReplayOptions& o, std::vector<PacedAction> action
   if (progress.enabled())
     ps.on_progress = [&](std::size_t done, std::size_t total) {
       const int pct = static_cast<int>(100 * done / total);
-      if (pct != last_pct) progress.update(fmt::format("replay {:3d} % ({} / {} frames)", pct, done, total));
+      // A terminal gets every per cent; a log (--progress) every 10 %.
+      if (pct != last_pct && (progress.tty() || pct % 10 == 0))
+        progress.update(fmt::format("replay {:3d} % ({} / {} frames)", pct, done, total));
       last_pct = pct;
     };
   MonotonicClock clock;

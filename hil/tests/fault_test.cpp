@@ -136,8 +136,10 @@ TEST(FaultInjector, BurstFillsTheBusAtSevenThousandFramesPerSecond) {
         EXPECT_EQ(r.frame.len, 64);
       }
   }
-  // 0.1 s at 7000 frames/s, counted from the first instant of the window: 699 or 700.
-  EXPECT_NEAR(static_cast<double>(foreign), kFullBusFramesPerSecond * 0.1, 1.0);
+  // 7000 frames/s over the window's instants 0 .. 0.0995 s (the credit accrues between
+  // instants): within one instant's share (3.5 frames) of 700.
+  EXPECT_NEAR(static_cast<double>(foreign), kFullBusFramesPerSecond * 0.1,
+              kFullBusFramesPerSecond / 2000.0 + 1.0);
   EXPECT_EQ(inj.burst_frames(), foreign);
 }
 

@@ -117,37 +117,41 @@ TEST(Play, SpeedFactorAndOversleepShowAsLateness) {
   EXPECT_EQ(st.lateness.quantile_ns(0.99), 30'000);
 }
 
+// A sink that answers from a script, then "sent".
+class ScriptSink final : public FrameSink {
+ public:
+  FakeClock* clock{nullptr};
+  std::vector<SinkStatus> script;
+  std::size_t calls{0};
+  std::uint64_t sent{0};
+  SinkResult send(const can::Frame&) noexcept override {
+    const SinkStatus s = calls < script.size() ? script[calls] : SinkStatus::kSent;
+    ++calls;
+    if (s == SinkStatus::kSent) ++sent;
+    return {s, s == SinkStatus::kSent ? 0 : 105};
+  }
+};
+
 TEST(Play, NoBufferIsRetriedWithinTheBudgetThenDropped) {
   FakeClock clock;
-  FakeSink sink;
+  ScriptSink sink;
   sink.clock = &clock;
+  const auto N = SinkStatus::kNoBuffer;
+  const auto S = SinkStatus::kSent;
+  // Frame 0: 3 x ENOBUFS then sent. Frame 1: ENOBUFS for longer than the 1 ms budget (the first
+  // try and 10 retries 0.1 ms apart). Frame 2: sent.
+  sink.script = {N, N, N, S, N, N, N, N, N, N, N, N, N, N, N, S};
   const auto frames = frames_at({0, 100'000, 200'000});
   PacingSettings s;
   s.retry_wait_ns = 100'000;
   s.retry_budget_ns = 1'000'000;
-  // Frame 0: 3 ENOBUFS, then sent (3 retries). Frame 1: ENOBUFS for longer than the budget.
-  sink.nobufs_next = 3;
   std::vector<PacedAction> none;
-  PacingStats st;
-  {
-    struct Script final : FrameSink {
-      FakeSink* inner;
-      int calls{0};
-      SinkResult send(const can::Frame& f) noexcept override {
-        ++calls;
-        // calls 1-4: frame 0 (3 failures + success); then frame 1 fails until it is dropped.
-        if (calls > 4 && inner->sent_at.size() == 1) return {SinkStatus::kNoBuffer, 105};
-        return inner->send(f);
-      }
-    } script;
-    script.inner = &sink;
-    st = play(frames, none, clock, script, s);
-  }
+  const PacingStats st = play(frames, none, clock, sink, s);
   EXPECT_EQ(st.sent, 2u);
   EXPECT_EQ(st.dropped, 1u);
   EXPECT_EQ(st.first_errnum, 105);
-  // 3 retries for frame 0, and 10 (1 ms budget / 0.1 ms) for frame 1.
   EXPECT_EQ(st.retries, 13u);
+  EXPECT_EQ(sink.calls, 16u);
 }
 
 TEST(Play, OtherErrorsAreCountedNotRetried) {

@@ -132,7 +132,7 @@ TEST(SimulateCommand, ErrorFreeRocketSamplesReproduceTheTruthToRoundOff) {
   std::vector<std::string> names;
   for (const auto& e : fs::directory_iterator(dir.path)) names.push_back(e.path().filename());
   std::sort(names.begin(), names.end());
-  EXPECT_EQ(names, (std::vector<std::string>{"config.toml", "samples.csv", "samples.log", "truth.csv"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"config.toml", "expect.toml", "samples.csv", "samples.log", "truth.csv"}));
 
   const toml::table cfg = toml::parse_file((dir.path / "config.toml").string());
   EXPECT_EQ(cfg["estimator"]["method"].value<std::string>(), "gls");

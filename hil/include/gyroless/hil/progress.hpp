@@ -14,6 +14,7 @@ class Progress {
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
   bool enabled() const noexcept { return enabled_; }
+  bool tty() const noexcept { return tty_; }
   void update(const std::string& text);  // "trial 7/20 (m = 100)"
   void done();                           // ends the line
 
