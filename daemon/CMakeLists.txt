@@ -1,14 +1,33 @@
 # gyrolessd: a thin main over gyroless_daemon (command line, logging, exit codes), which drives
 # the pipeline library.
-add_library(gyroless_daemon src/gyrolessd.cpp src/sd_notify.cpp src/journal_sink.cpp)
+add_library(gyroless_daemon src/gyrolessd.cpp src/sd_notify.cpp src/journal_sink.cpp
+  src/engine.cpp src/live.cpp)
 add_library(gyroless::daemon ALIAS gyroless_daemon)
 target_include_directories(gyroless_daemon PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(gyroless_daemon
-  PUBLIC gyroless::pipeline
-  PRIVATE CLI11::CLI11 spdlog::spdlog)
+  PUBLIC gyroless::pipeline gyroless::socketcan spdlog::spdlog
+  PRIVATE CLI11::CLI11)
 target_compile_definitions(gyroless_daemon PRIVATE GYROLESS_VERSION="${PROJECT_VERSION}")
 gyroless_target_defaults(gyroless_daemon)
+# End-to-end benchmark on (v)CAN (docs/daemon.md, "Benchmark"): not a test; run it through
+# hil/vm/with-vcan. A short smoke run is registered with label "bench" (not in the default
+# label sets the CI runs: ctest -L bench).
+add_executable(gyrolessd_e2e_bench bench/e2e_bench.cpp)
+gyroless_target_defaults(gyrolessd_e2e_bench)
+target_link_libraries(gyrolessd_e2e_bench PRIVATE gyroless::socketcan gyroless::config)
+add_dependencies(gyrolessd_e2e_bench gyrolessd)
+if(GYROLESS_BUILD_TESTS AND NOT GYROLESS_SANITIZE)
+  add_test(NAME daemon_e2e_bench_smoke
+           COMMAND ${PROJECT_SOURCE_DIR}/hil/vm/with-vcan --timeout 600 --
+                   $<TARGET_FILE:gyrolessd_e2e_bench> --daemon $<TARGET_FILE:gyrolessd>
+                   --clusters 2 --rates 500 --seconds 1 --work ${CMAKE_CURRENT_BINARY_DIR}
+           WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(daemon_e2e_bench_smoke PROPERTIES LABELS "bench" TIMEOUT 900 PROCESSORS 2)
+endif()
+# GCC 12 at -O2 reports a false -Wnull-dereference inside CLI11's header-only code once it is
+# inlined (as for gyroless-hil's main); silence that one warning for this file.
+set_source_files_properties(src/gyrolessd.cpp PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
 
 add_executable(gyrolessd src/main.cpp)
 target_link_libraries(gyrolessd PRIVATE gyroless::daemon)
@@ -30,6 +49,28 @@ if(GYROLESS_BUILD_TESTS)
   target_include_directories(gyrolessd_candump_test PRIVATE ${PROJECT_SOURCE_DIR}/pipeline/tests)
   target_compile_definitions(gyrolessd_candump_test PRIVATE GYROLESSD_PATH="$<TARGET_FILE:gyrolessd>")
   add_dependencies(gyrolessd_candump_test gyrolessd)
+  # The live processing without sockets (assembly, deadline, stale, averaging, health) and
+  # its no-allocation steady state: own binary (the counting allocator replaces operator new).
+  gyroless_add_test(daemon_engine_test LABELS unit
+    SOURCES tests/engine_test.cpp
+    LIBS gyroless::daemon gyroless::counting_allocator)
+  target_include_directories(daemon_engine_test PRIVATE ${PROJECT_SOURCE_DIR}/pipeline/tests)
+
+  # Live mode on real SocketCAN (label hil, hil/vm/with-vcan): the daemon on vcan0 fed by
+  # canplayer / cansend, its output captured with candump and checked by the decoder below.
+  # Each script boots the guest once and runs several scenarios (docs/daemon.md, "Tests").
+  add_executable(gyrolessd_capture_check tests/capture_check.cpp)
+  gyroless_target_defaults(gyrolessd_capture_check)
+  target_link_libraries(gyrolessd_capture_check PRIVATE gyroless::can)
+  if(NOT GYROLESS_SANITIZE)  # the daemon's C++ is under ASan in the unit tests already
+    foreach(t live_flight live_faults live_signals)
+      add_test(NAME daemon_${t}
+               COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/${t}.sh
+                       $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
+                       $<TARGET_FILE:gyrolessd_capture_check> ${CMAKE_CURRENT_BINARY_DIR}/${t})
+      set_tests_properties(daemon_${t} PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2)
+    endforeach()
+  endif()
 endif()
 
 if(GYROLESS_BUILD_TESTS)

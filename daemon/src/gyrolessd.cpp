@@ -1,9 +1,10 @@
 #include "gyroless/daemon/gyrolessd.hpp"
 
 #include "gyroless/config/config.hpp"
+#include "gyroless/daemon/journal_sink.hpp"
+#include "gyroless/daemon/live.hpp"
 
 #include <CLI/CLI.hpp>
-#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <exception>
@@ -45,18 +46,36 @@ constexpr const char* kFooter = R"(Modes:
       rate state, and a health frame every [can] health_period_s of sample time) as a
       candump log on the [can] output interface, instead of RATES.csv.
   (no --replay)
-      Live mode (SocketCAN) is not available in this version: gyrolessd exits with 64.
+      Live mode: reads cluster sample frames from the [can] interfaces (SocketCAN, CAN FD,
+      kernel filters, error frames, receive-overflow counter) and publishes the CANaerospace,
+      rate-state and health frames on the [can] output interface. One event loop; frames of
+      one sample counter are fused when every non-stale cluster is in, or after [can]
+      deadline_s (degraded); [can] output_every averages outputs; [daemon] applies
+      SCHED_FIFO, mlockall and CPU affinity. Under systemd (Type=notify): READY=1 once the
+      sockets are bound, STATUS= lines, WATCHDOG=1 from the loop, logs with journal
+      priorities. Counters are logged every [daemon] stats_period_s.
+      Signals: SIGTERM/SIGINT stop cleanly (exit 0) after a last health frame (stopping);
+      SIGHUP reloads the configuration, keeping the running one if the new one is invalid.
+      An interface that goes down is reopened when it comes back.
+      Test only: --test-stall-after SECONDS stops the event loop after that long (watchdog
+      pings stop; the process stays alive until killed). See docs/daemon.md.
 
 Exit codes:
-  0 ok, 64 usage error, 65 bad input data (output left as .partial), 66 cannot open input,
-  70 internal error, 73 cannot create output, 74 I/O error, 78 bad configuration.
+  0 ok, 64 usage error, 65 bad input data (output left as .partial), 66 cannot open input
+  or configuration, 69 a CAN interface cannot be opened (live), 70 internal error, 71 the
+  event loop cannot be set up (live), 73 cannot create output, 74 I/O error, 77 a [daemon]
+  real-time option is not permitted (live), 78 bad configuration (every error is logged as
+  FILE:LINE:COLUMN: key: message).
 
-Files: docs/configuration.md, docs/file-formats.md)";
+Files: docs/configuration.md, docs/file-formats.md, docs/daemon.md)";
 
 std::shared_ptr<spdlog::logger> make_logger() {
   auto logger = spdlog::get("gyrolessd");
-  if (!logger) logger = spdlog::stderr_color_mt("gyrolessd");
-  logger->set_pattern("%Y-%m-%dT%H:%M:%S.%e gyrolessd [%^%l%$] %v");
+  if (!logger) {
+    // The journal's <N> priority prefixes when stderr is the journal, else the terminal sink.
+    logger = std::make_shared<spdlog::logger>("gyrolessd", make_log_sink());
+    spdlog::register_logger(logger);
+  }
   return logger;
 }
 
@@ -139,6 +158,12 @@ int gyrolessd_main(int argc, char** argv) {
   app.add_option("--log-level", level, "Log verbosity (default: info)")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->type_name("LEVEL");
+  double stall_after = -1.0;
+  app.add_option("--test-stall-after", stall_after,
+                 "Test only: stop the live event loop after this many seconds")
+      ->check(CLI::NonNegativeNumber)
+      ->type_name("SECONDS")
+      ->group("");  // hidden: documented in the footer and docs/daemon.md
   app.set_version_flag("--version", "gyrolessd " GYROLESS_VERSION);
 
   try {
@@ -151,12 +176,6 @@ int gyrolessd_main(int argc, char** argv) {
   auto log = make_logger();
   log->set_level(spdlog::level::from_str(level));
 
-  if (replay_path.empty()) {
-    log->error("live mode (SocketCAN) is not implemented in this version; "
-               "run with --replay SAMPLES.csv --output RATES.csv");
-    return kExitUsage;
-  }
-
   Config config;
   try {
     config = load_config(config_path);
@@ -167,6 +186,18 @@ int gyrolessd_main(int argc, char** argv) {
     return kExitConfig;
   }
   log_config(*log, config);
+
+  if (replay_path.empty()) {
+    LiveOptions live;
+    live.config_path = config_path;
+    live.test_stall_after_s = stall_after;
+    try {
+      return run_live(config, live, *log);
+    } catch (const std::exception& e) {
+      log->critical("internal error: {}", e.what());
+      return kExitSoftware;
+    }
+  }
 
   ReplayOptions options;
   options.on_error = [&](const std::string& m) { log->error("{}", m); };

@@ -392,14 +392,24 @@ TEST_F(Gyrolessd, EmptyInputIsAGoodEmptyResult) {
   EXPECT_EQ(lines_of(rates_), std::vector<std::string>{std::string(kRatesHeader)});
 }
 
-TEST_F(Gyrolessd, LiveModeIsNotPretended) {
-  write_config(test::two_cluster_toml("gls"));
+TEST_F(Gyrolessd, LiveModeNamesAnInterfaceItCannotOpen) {
+  write_config(test::two_cluster_toml("gls") + "\n[can]\ninterface = \"gyrnosuch0\"\n");
   const Result r = run_gyrolessd({"--config", config_.string()});
-  EXPECT_EQ(r.code, 64) << r.output;
-  EXPECT_NE(r.output.find("live mode (SocketCAN) is not implemented in this version"),
+  EXPECT_EQ(r.code, 69) << r.output;
+  EXPECT_NE(r.output.find("cannot open the input interface: gyrnosuch0:"), std::string::npos)
+      << r.output;
+}
+
+TEST_F(Gyrolessd, LiveModeWithABadConfigExits78WithEveryDiagnostic) {
+  std::ofstream(config_) << test::two_cluster_toml("gls")
+                         << "\n[daemon]\nsched_fifo_priority = 100\nstats = 1\n";
+  const Result r = run_gyrolessd({"--config", config_.string()});
+  EXPECT_EQ(r.code, 78) << r.output;
+  EXPECT_NE(r.output.find("daemon.sched_fifo_priority: must be within [0, 99]"),
             std::string::npos)
       << r.output;
-  EXPECT_NE(r.output.find("--replay"), std::string::npos);
+  EXPECT_NE(r.output.find("daemon.stats: unknown key"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("2 configuration error(s)"), std::string::npos) << r.output;
 }
 
 TEST_F(Gyrolessd, UsageErrors) {
@@ -414,7 +424,8 @@ TEST_F(Gyrolessd, HelpAndVersion) {
   const Result help = run_gyrolessd({"--help"});
   EXPECT_EQ(help.code, 0);
   for (const char* s : {"--config", "--replay", "--output", "--log-level", "--version",
-                        "Exit codes", "not available in this version"}) {
+                        "Exit codes", "Live mode", "SIGHUP", "--test-stall-after",
+                        "78 bad configuration"}) {
     EXPECT_NE(help.output.find(s), std::string::npos) << s << "\n" << help.output;
   }
   const Result version = run_gyrolessd({"--version"});

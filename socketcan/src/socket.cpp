@@ -290,7 +290,9 @@ OpenResult Socket::open(std::string_view iface, const Options& options) {
   if (options.rx_overflow_counter && !setopt_int(fd, SOL_SOCKET, SO_RXQ_OVFL, 1)) {
     return fail("setsockopt(SO_RXQ_OVFL)");
   }
+  // SO_RCVBUFFORCE passes net.core.rmem_max but needs CAP_NET_ADMIN; SO_RCVBUF is capped.
   if (options.receive_buffer_bytes > 0 &&
+      !setopt_int(fd, SOL_SOCKET, SO_RCVBUFFORCE, options.receive_buffer_bytes) &&
       !setopt_int(fd, SOL_SOCKET, SO_RCVBUF, options.receive_buffer_bytes)) {
     return fail("setsockopt(SO_RCVBUF)");
   }

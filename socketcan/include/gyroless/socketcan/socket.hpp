@@ -83,7 +83,9 @@ struct Options {
   bool loopback{true};                  // CAN_RAW_LOOPBACK: other local sockets see our frames
   bool recv_own_msgs{false};            // CAN_RAW_RECV_OWN_MSGS: this socket sees its own frames
   bool nonblocking{true};               // O_NONBLOCK
-  int receive_buffer_bytes{0};          // SO_RCVBUF; 0 = the kernel default
+  /// SO_RCVBUFFORCE (with CAP_NET_ADMIN), else SO_RCVBUF (capped by net.core.rmem_max);
+  /// 0 = the kernel default. The kernel doubles the value for its bookkeeping.
+  int receive_buffer_bytes{0};
   int send_buffer_bytes{0};             // SO_SNDBUF; 0 = the kernel default
   std::size_t batch_capacity{64};       // most frames one receive() returns (1..1024)
 };

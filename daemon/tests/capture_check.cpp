@@ -1,0 +1,307 @@
+// gyrolessd_capture_check: decodes the output frames of a live gyrolessd captured with
+// `candump -L` and checks them (the HIL tests of docs/daemon.md):
+//   * against truth.csv: every usable rate-state estimate of a complete sample set must lie
+//     within K of its own sigmas of the true p q r p' q' r' for at least MIN_COVERAGE of the
+//     estimates (the estimator's stated accuracy; K = 3 by default);
+//   * against a reference output log (gyrolessd --replay samples.log --output ref.log), if
+//     given: every complete live estimate whose sample time is in the reference must agree
+//     with it within REF_TOL sigma (same pipeline, same samples);
+//   * counts: --min-estimates, --min-degraded / --max-degraded, --expect-stopping (the last
+//     health frame says "stopping"), and that rate-state counters never skip or repeat
+//     (--allow-gaps to permit lost frames).
+// Truth rows are matched at the estimate's microsecond, or interpolated linearly between the
+// neighbouring rows. Prints one summary line; exit 0 when every check passes, 1 when one fails, 2 on bad usage
+// or unreadable input. Optionally writes the estimates as RATES.csv (--rates-out).
+#include "gyroless/can/candump.hpp"
+#include "gyroless/can/ids.hpp"
+#include "gyroless/can/output.hpp"
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+using gyroless::can::RateState;
+
+struct Args {
+  std::string capture, truth, reference, rates_out;
+  int node = 1;
+  double k = 3.0;
+  double min_coverage = 0.95;
+  double ref_tol = 0.01;
+  long min_estimates = 1;
+  long min_degraded = 0;
+  long max_degraded = -1;
+  bool expect_stopping = false;
+  bool allow_gaps = false;
+};
+
+[[noreturn]] void usage(const char* why) {
+  std::fprintf(stderr,
+               "capture_check: %s\nusage: gyrolessd_capture_check --capture LOG --truth "
+               "truth.csv [--reference REF.log] [--node-id N] [--k K] [--min-coverage F] "
+               "[--ref-tol SIGMAS] [--min-estimates N] [--min-degraded N] [--max-degraded N] "
+               "[--expect-stopping] [--allow-gaps] [--rates-out RATES.csv]\n",
+               why);
+  std::exit(2);
+}
+
+Args parse(int argc, char** argv) {
+  Args a;
+  for (int i = 1; i < argc; ++i) {
+    const std::string o = argv[i];
+    const auto val = [&]() -> std::string {
+      if (i + 1 >= argc) usage(("missing value for " + o).c_str());
+      return argv[++i];
+    };
+    if (o == "--capture") a.capture = val();
+    else if (o == "--truth") a.truth = val();
+    else if (o == "--reference") a.reference = val();
+    else if (o == "--rates-out") a.rates_out = val();
+    else if (o == "--node-id") a.node = std::atoi(val().c_str());
+    else if (o == "--k") a.k = std::atof(val().c_str());
+    else if (o == "--min-coverage") a.min_coverage = std::atof(val().c_str());
+    else if (o == "--ref-tol") a.ref_tol = std::atof(val().c_str());
+    else if (o == "--min-estimates") a.min_estimates = std::atol(val().c_str());
+    else if (o == "--min-degraded") a.min_degraded = std::atol(val().c_str());
+    else if (o == "--max-degraded") a.max_degraded = std::atol(val().c_str());
+    else if (o == "--expect-stopping") a.expect_stopping = true;
+    else if (o == "--allow-gaps") a.allow_gaps = true;
+    else usage(("unknown option " + o).c_str());
+  }
+  if (a.capture.empty() || a.truth.empty()) usage("--capture and --truth are required");
+  return a;
+}
+
+struct Decoded {
+  std::vector<RateState> rates;
+  std::vector<gyroless::can::Health> health;
+  long bad_lines = 0, bad_frames = 0, other = 0;
+};
+
+Decoded decode(const std::string& path, int node) {
+  Decoded d;
+  std::ifstream in(path);
+  if (!in) {
+    std::fprintf(stderr, "capture_check: cannot open %s\n", path.c_str());
+    std::exit(2);
+  }
+  gyroless::can::CandumpReader reader(in, path);
+  gyroless::can::LogRecord rec;
+  std::string err;
+  const auto node8 = static_cast<std::uint8_t>(node);
+  for (;;) {
+    const auto st = reader.next(rec, err);
+    if (st == gyroless::can::CandumpReader::Status::kEnd) break;
+    if (st == gyroless::can::CandumpReader::Status::kReadError) {
+      std::fprintf(stderr, "capture_check: %s\n", err.c_str());
+      std::exit(2);
+    }
+    if (st == gyroless::can::CandumpReader::Status::kBadLine) {
+      ++d.bad_lines;
+      continue;
+    }
+    const gyroless::can::Frame& f = rec.frame;
+    if (f.extended && f.id == gyroless::can::rate_state_id(node8)) {
+      RateState s;
+      if (gyroless::can::decode_rate_state(f, s) == gyroless::can::Reject::kNone) {
+        d.rates.push_back(s);
+      } else {
+        ++d.bad_frames;
+      }
+    } else if (f.extended && f.id == gyroless::can::health_id(node8)) {
+      gyroless::can::Health h;
+      if (gyroless::can::decode_health(f, h) == gyroless::can::Reject::kNone) {
+        d.health.push_back(h);
+      } else {
+        ++d.bad_frames;
+      }
+    } else {
+      ++d.other;
+    }
+  }
+  return d;
+}
+
+/// truth.csv rows by their time in µs (mod 2^32, as the rate-state frame carries it).
+std::map<std::uint32_t, std::array<double, 6>> read_truth(const std::string& path) {
+  std::map<std::uint32_t, std::array<double, 6>> rows;
+  std::ifstream in(path);
+  if (!in) {
+    std::fprintf(stderr, "capture_check: cannot open %s\n", path.c_str());
+    std::exit(2);
+  }
+  std::string line;
+  std::getline(in, line);  // header t,p,q,r,pdot,qdot,rdot
+  while (std::getline(in, line)) {
+    std::array<double, 7> v{};
+    std::istringstream ls(line);
+    std::string field;
+    std::size_t n = 0;
+    while (n < 7 && std::getline(ls, field, ',')) v[n++] = std::strtod(field.c_str(), nullptr);
+    if (n != 7) continue;
+    const auto us = static_cast<std::uint64_t>(std::llround(v[0] * 1e6));
+    rows[static_cast<std::uint32_t>(us & 0xFFFFFFFFu)] = {v[1], v[2], v[3], v[4], v[5], v[6]};
+  }
+  return rows;
+}
+
+std::array<double, 6> values(const RateState& s) {
+  return {s.w[0], s.w[1], s.w[2], s.alpha[0], s.alpha[1], s.alpha[2]};
+}
+std::array<double, 6> sigmas(const RateState& s) {
+  return {s.w_sigma[0], s.w_sigma[1], s.w_sigma[2],
+          s.alpha_sigma[0], s.alpha_sigma[1], s.alpha_sigma[2]};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Args a = parse(argc, argv);
+  const Decoded d = decode(a.capture, a.node);
+  const auto truth = read_truth(a.truth);
+  std::map<std::uint32_t, RateState> ref;
+  if (!a.reference.empty()) {
+    for (const RateState& s : decode(a.reference, a.node).rates) ref[s.timestamp_us] = s;
+  }
+
+  bool ok = true;
+  std::string why;
+  const auto fail = [&](const std::string& m) {
+    ok = false;
+    why += "  FAIL: " + m + "\n";
+  };
+
+  long good = 0, degraded = 0, invalid = 0, complete = 0, gaps = 0, repeats = 0;
+  std::array<long, 6> within{}, checked{};
+  long ref_matched = 0;
+  double ref_worst = 0.0;
+  std::FILE* csv = a.rates_out.empty() ? nullptr : std::fopen(a.rates_out.c_str(), "w");
+  if (csv != nullptr) {
+    std::fprintf(csv, "t,p,q,r,pdot,qdot,rdot,sigma_p,sigma_q,sigma_r,sigma_pdot,sigma_qdot,"
+                      "sigma_rdot,clusters,quality,flags\n");
+  }
+  for (std::size_t i = 0; i < d.rates.size(); ++i) {
+    const RateState& s = d.rates[i];
+    if (i > 0) {
+      const auto step = static_cast<std::uint16_t>(s.counter - d.rates[i - 1].counter);
+      if (step == 0) ++repeats;
+      else if (step != 1) ++gaps;
+    }
+    switch (s.quality) {
+      case gyroless::Quality::kGood: ++good; break;
+      case gyroless::Quality::kDegraded: ++degraded; break;
+      case gyroless::Quality::kInvalid: ++invalid; break;
+    }
+    if (csv != nullptr) {
+      const auto v = values(s);
+      const auto sg = sigmas(s);
+      std::fprintf(csv, "%.9f", s.timestamp_us * 1e-6);
+      for (double x : v) std::fprintf(csv, ",%.9g", x);
+      for (double x : sg) std::fprintf(csv, ",%.9g", x);
+      std::fprintf(csv, ",%d,%d,%d\n", s.clusters_fused, static_cast<int>(s.quality), s.flags);
+    }
+    if (s.quality == gyroless::Quality::kInvalid || s.clusters_fused != s.clusters_configured) {
+      continue;
+    }
+    ++complete;
+    const auto v = values(s);
+    const auto sg = sigmas(s);
+    // The truth at the estimate's time: a row at that microsecond, else linear between the
+    // neighbouring rows (averaged outputs, [can] output_every, fall between sample times).
+    std::optional<std::array<double, 6>> tv;
+    if (const auto it = truth.lower_bound(s.timestamp_us); it != truth.end()) {
+      if (it->first == s.timestamp_us) {
+        tv = it->second;
+      } else if (it != truth.begin()) {
+        const auto lo = std::prev(it);
+        const double f = static_cast<double>(s.timestamp_us - lo->first) /
+                         static_cast<double>(it->first - lo->first);
+        std::array<double, 6> x{};
+        for (std::size_t k = 0; k < 6; ++k) x[k] = lo->second[k] + f * (it->second[k] - lo->second[k]);
+        tv = x;
+      }
+    }
+    if (tv) {
+      for (std::size_t k = 0; k < 6; ++k) {
+        ++checked[k];
+        if (std::abs(v[k] - (*tv)[k]) <= a.k * sg[k]) ++within[k];
+      }
+    }
+    if (const auto it = ref.find(s.timestamp_us); it != ref.end()) {
+      ++ref_matched;
+      const auto rv = values(it->second);
+      for (std::size_t k = 0; k < 6; ++k) {
+        const double dev = std::abs(v[k] - rv[k]) / std::max(sg[k], 1e-12);
+        ref_worst = std::max(ref_worst, dev);
+      }
+    }
+  }
+  if (csv != nullptr) std::fclose(csv);
+
+  const long estimates = static_cast<long>(d.rates.size());
+  if (estimates < a.min_estimates) {
+    fail(std::to_string(estimates) + " rate-state frames, expected >= " +
+         std::to_string(a.min_estimates));
+  }
+  if (degraded < a.min_degraded) {
+    fail(std::to_string(degraded) + " degraded estimates, expected >= " +
+         std::to_string(a.min_degraded));
+  }
+  if (a.max_degraded >= 0 && degraded > a.max_degraded) {
+    fail(std::to_string(degraded) + " degraded estimates, expected <= " +
+         std::to_string(a.max_degraded));
+  }
+  if (!a.allow_gaps && (gaps > 0 || repeats > 0)) {
+    fail("rate-state counter: " + std::to_string(gaps) + " gaps, " + std::to_string(repeats) +
+         " repeats");
+  }
+  static const char* kAxis[6] = {"p", "q", "r", "pdot", "qdot", "rdot"};
+  std::string cov;
+  for (std::size_t k = 0; k < 6; ++k) {
+    const double c = checked[k] > 0 ? static_cast<double>(within[k]) / static_cast<double>(checked[k]) : 0.0;
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%s%s %.3f", k ? ", " : "", kAxis[k], c);
+    cov += buf;
+    if (checked[k] == 0 || c < a.min_coverage) {
+      fail(std::string("axis ") + kAxis[k] + ": " + std::to_string(within[k]) + " of " +
+           std::to_string(checked[k]) + " complete estimates within " + std::to_string(a.k) +
+           " sigma of the truth (need " + std::to_string(a.min_coverage) + ")");
+    }
+  }
+  if (!a.reference.empty()) {
+    if (ref_matched == 0) fail("no live estimate has a reference estimate at its time");
+    if (ref_worst > a.ref_tol) {
+      fail("live vs reference: worst difference " + std::to_string(ref_worst) +
+           " sigma > " + std::to_string(a.ref_tol));
+    }
+  }
+  const char* last_state = "none";
+  if (!d.health.empty()) {
+    static const char* kStates[] = {"starting", "running", "degraded", "no-output", "stopping"};
+    last_state = kStates[static_cast<int>(d.health.back().state)];
+  }
+  if (a.expect_stopping &&
+      (d.health.empty() || d.health.back().state != gyroless::can::DaemonState::kStopping)) {
+    fail(std::string("the last health frame says ") + last_state + ", not stopping");
+  }
+  std::printf("capture %s: %ld rate-state (%ld good, %ld degraded, %ld invalid; %ld complete), "
+              "counter gaps %ld, repeats %ld; within %.1f sigma of truth: %s; reference: %ld "
+              "matched, worst %.2g sigma; %zu health frames, last %s; %ld other frames, %ld bad "
+              "lines, %ld bad frames\n",
+              a.capture.c_str(), estimates, good, degraded, invalid, complete, gaps, repeats,
+              a.k, cov.c_str(), ref_matched, ref_worst, d.health.size(), last_state, d.other,
+              d.bad_lines, d.bad_frames);
+  if (!ok) std::printf("%s", why.c_str());
+  return ok ? 0 : 1;
+}

@@ -1,0 +1,70 @@
+# Shared by the live-mode HIL tests (daemon/tests/live_*.sh): sourced, not run.
+#   HIL DAEMON CHECK WORK   the gyroless-hil, gyrolessd and gyrolessd_capture_check binaries and
+#                           the work directory (not under /tmp: the QEMU guest has its own).
+# Host side: simulate a flight, write configurations, stretch a candump log in time.
+# Guest side (guest_lib, written into WORK): start/stop the daemon and candump, play logs.
+set -euo pipefail
+hil=$1 daemon=$2 check=$3 work=$4
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+src=$(cd "$here/../.." && pwd)
+rm -rf "$work" && mkdir -p "$work" && cd "$work"
+
+# simulate NAME DURATION: a rocket flight with 2 clusters (16-bit ADC, +-400 g: no saturation).
+simulate() {
+  "$hil" -q simulate --scenario rocket --clusters 2 --duration "$2" \
+      --adc-bits 16 --sensitivity-v-per-g 0.0125 --out "$1"
+  sed -i 's/^interface = .*/interface = "vcan0"/' "$1/config.toml"
+}
+
+# stretch IN OUT FACTOR: the same frames, FACTOR times slower (canplayer plays log time;
+# QEMU runs code ~14x slower than the host, so the tests play 4x slower than real time).
+stretch() {
+  awk -v f="$3" '{ ts = substr($1, 2, length($1) - 2) * f; printf "(%017.6f) %s %s\n", ts, $2, $3 }' "$1" > "$2"
+}
+
+# with_can CONFIG_IN CONFIG_OUT "KEY = VALUE" ...: CONFIG_IN with [can] keys added or replaced.
+with_can() {
+  local in=$1 out=$2; shift 2
+  cp "$in" "$out"
+  local kv key
+  for kv in "$@"; do
+    key=${kv%% =*}
+    if grep -q "^$key = " "$out"; then
+      sed -i "s|^$key = .*|$kv|" "$out"
+    else
+      sed -i "s|^\[can\].*|&\n$kv|" "$out"
+    fi
+  done
+}
+
+fail() { echo "FAIL: $*"; exit 1; }
+expect_log() {   # expect_log FILE PATTERN WHAT
+  grep -q -- "$2" "$1" || { echo "---- $1 ----"; cat "$1"; fail "$3 (no '$2' in $1)"; }
+}
+
+cat > guest_lib.sh <<'GUEST'
+# Sourced in the guest by the test's guest script.
+set -u
+# start_daemon NAME CONFIG [ARGS...]: gyrolessd in the background, log NAME.txt, pid in dpid;
+# waits until it logs that the loop runs (sockets bound).
+start_daemon() {
+  local name=$1 cfg=$2; shift 2
+  "$DAEMON" --config "$cfg" --log-level info "$@" > "$name.txt" 2>&1 &
+  dpid=$!
+  for _ in $(seq 100); do grep -q "live: " "$name.txt" && return 0; sleep 0.1; done
+  echo "daemon $name did not start:"; cat "$name.txt"; return 1
+}
+# stop_daemon NAME: SIGTERM, wait; its exit status goes into NAME.rc
+stop_daemon() {
+  local rc=0
+  kill -TERM "$dpid"; wait "$dpid" || rc=$?
+  echo "$rc" > "$1.rc"
+}
+# start_capture NAME: candump -L of node 1's rate-state and health frames into NAME.log
+start_capture() {
+  candump -D -L -r 4194304 vcan0,03300001:1FFFFFFF,1C480001:1FFFFFFF > "$1.log" &
+  cpid=$!
+  sleep 0.3
+}
+stop_capture() { sleep 0.5; kill -INT "$cpid"; wait "$cpid" 2>/dev/null || true; }
+GUEST

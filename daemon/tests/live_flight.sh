@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# CTest daemon_live_flight (label hil): gyrolessd live on vcan0 (hil/vm/with-vcan), frames of a
+# simulated rocket flight played by canplayer, output captured by candump and decoded.
+#   normal     every estimate within 3 sigma of the truth (95 %), equal to gyrolessd --replay
+#              of the same log, no degraded estimate, clean SIGTERM with a "stopping" health frame
+#   mixed      corrupted (bad CRC), repeated and foreign frames and a bus-off error frame mixed
+#              into the stream: each rejected / counted, every good frame still used
+#   decimated  [can] output_every = 4: one averaged output per 4 estimates, still accurate
+# Usage: live_flight.sh GYROLESS_HIL GYROLESSD CAPTURE_CHECK WORK_DIR
+source "$(dirname "$0")/live_common.sh"
+
+simulate sim 0.1
+with_can sim/config.toml normal.toml "stale_timeout_s = 5.0" "deadline_s = 0.02"
+with_can normal.toml decimated.toml "output_every = 4"
+stretch sim/samples.log normal.log 4
+"$daemon" --log-level warn --config normal.toml --replay sim/samples.log --output reference.log
+
+# mixed: after instant 40, a copy of cluster 1's frame with one data byte flipped (bad CRC);
+# after instant 60 the same frame again (counter repeat); a foreign standard frame; a bus-off
+# error frame. The corrupted frame replaces the good one, so instant 41 lacks cluster 1.
+awk '
+  NR == 83 { c = (substr($3, 20, 1) == "0") ? "1" : "0"; print $1, $2, substr($3, 1, 19) c substr($3, 21); next }
+  { print }
+  NR == 121 { print; print $1, $2, "123#DEADBEEF"; print $1, $2, "20000040#0000000000000000" }
+' sim/samples.log > mixed.raw
+stretch mixed.raw mixed.log 4
+
+cat > guest.sh <<'GUEST'
+source ./guest_lib.sh
+for run in normal mixed decimated; do
+  cfg=$run.toml; [ "$run" = mixed ] && cfg=normal.toml
+  log=$run.log; [ "$run" = decimated ] && log=normal.log
+  start_capture "$run.capture"
+  start_daemon "$run" "$cfg"
+  canplayer -I "$log"
+  sleep 0.5
+  stop_daemon "$run"
+  stop_capture
+done
+GUEST
+DAEMON=$daemon "$src/hil/vm/with-vcan" --timeout 600 --env DAEMON -- bash guest.sh
+
+for run in normal mixed decimated; do
+  [ "$(cat $run.rc)" = 0 ] || { cat $run.txt; fail "$run: gyrolessd exited with $(cat $run.rc) after SIGTERM"; }
+  expect_log $run.txt "final counters" "$run: final counters logged"
+done
+n=$(grep -c "" sim/truth.csv); n=$((n - 1))
+"$check" --capture normal.capture.log --truth sim/truth.csv --reference reference.log \
+    --min-estimates "$n" --max-degraded 0 --expect-stopping --ref-tol 0.01 ||
+  fail "normal flight"
+expect_log normal.txt "rejected 0 \[none\]" "normal: nothing rejected"
+# mixed: 1 bad CRC, 1 counter repeat, the foreign frame is not even received (kernel filter),
+# the bus-off is counted; instant 41 is fused from cluster 2 alone at the deadline.
+"$check" --capture mixed.capture.log --truth sim/truth.csv \
+    --min-estimates "$n" --min-degraded 1 --max-degraded 1 --expect-stopping || fail "mixed frames"
+expect_log mixed.txt "rejected frame: bad-crc" "mixed: the corrupted frame is reported"
+expect_log mixed.txt "rejected 2 \[bad-crc 1, counter-repeat 1\]" "mixed: rejections counted by kind"
+expect_log mixed.txt "bus-off" "mixed: the bus-off error frame is reported"
+expect_log mixed.txt "error frames 1 (bus-off 1" "mixed: the error frame is counted"
+"$check" --capture decimated.capture.log --truth sim/truth.csv \
+    --min-estimates $((n / 4)) --max-degraded 0 --expect-stopping || fail "decimated output"
+m=$(grep -o "published [0-9]*" decimated.txt | tail -1 | cut -d" " -f2)
+[ "$m" = $((n / 4)) ] || fail "decimated: published $m outputs for $n estimates, expected $((n / 4))"
+echo "ok: live flight on vcan0 (normal, mixed, decimated)"

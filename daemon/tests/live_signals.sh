@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# CTest daemon_live_signals (label hil): gyrolessd live on vcan0 (hil/vm/with-vcan) and signals
+#   SIGHUP with a bad file   the daemon keeps running on the old configuration and logs every
+#                            diagnostic with file:line
+#   SIGHUP with a good file  the new configuration is used (here: a new output_every)
+#   SIGTERM mid-stream       exit 0 with a last "stopping" health frame, while frames still flow
+# Usage: live_signals.sh GYROLESS_HIL GYROLESSD CAPTURE_CHECK WORK_DIR
+source "$(dirname "$0")/live_common.sh"
+
+simulate sim 0.15
+with_can sim/config.toml good.toml "stale_timeout_s = 5.0" "deadline_s = 0.02"
+with_can good.toml good2.toml "output_every = 2"
+cp good.toml bad.toml
+printf '\n[daemon]\nsched_fifo_priority = 120\nstats_period = 1\n' >> bad.toml
+bad_line=$(grep -n '^sched_fifo_priority' bad.toml | cut -d: -f1)
+stretch sim/samples.log all.log 4
+head -n 200 all.log > part1.log               # instants 0..99
+sed -n '201,400p' all.log > part2.log         # 100..199
+tail -n +401 all.log > part3.log              # 200..299
+cp good.toml live.toml
+
+cat > guest.sh <<'GUEST'
+source ./guest_lib.sh
+start_capture signals.capture
+start_daemon signals live.toml
+canplayer -I part1.log
+cp bad.toml live.toml; kill -HUP $dpid; sleep 0.5
+canplayer -I part2.log
+cp good2.toml live.toml; kill -HUP $dpid; sleep 0.5
+canplayer -I part3.log & ppid=$!
+sleep 0.15       # SIGTERM while part 3 is being played
+stop_daemon signals
+wait $ppid || true
+stop_capture
+GUEST
+DAEMON=$daemon "$src/hil/vm/with-vcan" --timeout 600 --env DAEMON -- bash guest.sh
+
+[ "$(cat signals.rc)" = 0 ] || { cat signals.txt; fail "SIGTERM mid-stream: exit $(cat signals.rc), expected 0"; }
+expect_log signals.txt "live.toml:$bad_line:1: daemon.sched_fifo_priority: must be within \[0, 99\]" \
+  "bad reload: the diagnostic names file and line"
+expect_log signals.txt "daemon.stats_period: unknown key" "bad reload: every diagnostic is logged"
+expect_log signals.txt "reload failed: 2 configuration error(s) in live.toml; keeping the running configuration" \
+  "bad reload: the daemon says it keeps running"
+expect_log signals.txt "reload: live.toml with 2 cluster(s)" "good reload: applied"
+expect_log signals.txt "SIGTERM: stopping" "SIGTERM logged"
+# Parts 1 and 2 fully (200 estimates, one per instant), part 3 partly (averaged by 2).
+"$check" --capture signals.capture.log --truth sim/truth.csv --min-estimates 200 \
+    --max-degraded 1 --expect-stopping || fail "signals"
+echo "ok: live signals on vcan0 (bad and good SIGHUP, SIGTERM mid-stream)"
