@@ -34,7 +34,31 @@ if(GYROLESS_BUILD_TESTS)
                      $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
                      ${CMAKE_CURRENT_BINARY_DIR}/canplayer_roundtrip)
     set_tests_properties(hil_canplayer_roundtrip PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2)
+    # Every fault scenario and the golden HIL case through the live daemon on vcan, in ONE
+    # with-vcan boot (docs/hil.md). Skipped (77) while gyrolessd has no live mode.
+    add_test(NAME hil_faults_live
+             COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/faults.sh live
+                     $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
+                     ${CMAKE_CURRENT_BINARY_DIR}/faults_live)
+    set_tests_properties(hil_faults_live PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2
+                         SKIP_RETURN_CODE 77)
   endif()
+  # The same scenarios and the golden case offline (gyrolessd --replay): no bus needed.
+  add_test(NAME hil_faults_offline
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/faults.sh offline
+                   $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
+                   ${CMAKE_CURRENT_BINARY_DIR}/faults_offline)
+  add_test(NAME hil_golden_offline
+           COMMAND ${PROJECT_SOURCE_DIR}/tests/hil_golden/check.sh offline
+                   $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
+                   ${CMAKE_CURRENT_BINARY_DIR}/golden_offline)
+  # The paper's qualitative results (gyroless-hil study, offline).
+  add_test(NAME hil_paper_qualitative
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/paper_qualitative.sh
+                   $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
+                   ${CMAKE_CURRENT_BINARY_DIR}/paper_qualitative)
+  set_tests_properties(hil_faults_offline hil_golden_offline hil_paper_qualitative
+                       PROPERTIES LABELS "integration" TIMEOUT 300)
   gyroless_add_test(hil_test LABELS unit SOURCES tests/hil_test.cpp
     LIBS gyroless::hil tomlplusplus::tomlplusplus)
   gyroless_add_test(hil_compare_test LABELS unit SOURCES tests/compare_test.cpp

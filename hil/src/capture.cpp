@@ -8,6 +8,7 @@
 
 #include <array>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 
 namespace gyroless::hil {
@@ -27,6 +28,22 @@ void append_value(std::string& out, double v) {
 }
 
 }  // namespace
+
+int run_decode(const std::string& path, int node_id) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    std::fprintf(stderr, "decode: cannot open %s\n", path.c_str());
+    return 66;
+  }
+  CaptureSettings s;
+  s.node_id = static_cast<std::uint8_t>(node_id);
+  const CaptureResult r = read_capture(in, path, s, [](const std::string& m) {
+    std::fprintf(stderr, "decode: %s\n", m.c_str());
+  });
+  std::fputs(r.rates_csv.c_str(), stdout);
+  if (r.read_error) return 74;
+  return r.bad_lines + r.bad_frames > 0 ? 65 : 0;
+}
 
 bool looks_like_candump(const std::string& path) {
   if (path.size() >= 4 && path.compare(path.size() - 4, 4, ".log") == 0) return true;

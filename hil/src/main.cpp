@@ -1,5 +1,6 @@
 // gyroless-hil: hardware-in-the-loop and simulation tools. Subcommands: simulate, compare,
 // replay, study, run (docs/hil.md).
+#include "gyroless/hil/capture.hpp"
 #include "gyroless/hil/compare.hpp"
 #include "gyroless/hil/replay.hpp"
 #include "gyroless/hil/run.hpp"
@@ -26,6 +27,15 @@ int main(int argc, char** argv) {
   CLI::App* compare_cmd = gyroless::hil::add_compare_command(app, compare);
   gyroless::hil::ReplayOptions replay;
   CLI::App* replay_cmd = gyroless::hil::add_replay_command(app, replay);
+  std::string decode_path;
+  int decode_node = 1;
+  CLI::App* decode_cmd = app.add_subcommand(
+      "decode", "Print the estimates of a candump log of gyrolessd's output frames as RATES.csv "
+                "(rate-state frames, else CANaerospace); bad lines go to stderr as file:line");
+  decode_cmd->add_option("log", decode_path, "candump log")->required();
+  decode_cmd->add_option("--node-id", decode_node, "The daemon's [can] node_id")
+      ->check(CLI::Range(1, 255))
+      ->default_val(1);
   gyroless::hil::RunOptions run;
   CLI::App* run_cmd = gyroless::hil::add_run_command(app, run);
   run.argv.assign(argv, argv + argc);
@@ -44,5 +54,6 @@ int main(int argc, char** argv) {
   if (replay_cmd->parsed()) return gyroless::hil::run_replay(replay);
   if (study_cmd->parsed()) return gyroless::hil::run_study(study);
   if (run_cmd->parsed()) return gyroless::hil::run_run(run);
+  if (decode_cmd->parsed()) return gyroless::hil::run_decode(decode_path, decode_node);
   return gyroless::hil::kExitUsage;
 }

@@ -46,7 +46,9 @@ void run_trial(const StudyOptions& o, const std::string& gyrolessd, const std::s
   so.errors = *sim::parse_error_switches(errors);
   so.out_dir = (dir / "sim").string();
   const auto level = spdlog::get_level();
-  spdlog::set_level(spdlog::level::warn);
+  // Only errors: samples.log (unused here) saturates at the default 12-bit ADC, and the study
+  // replays samples.csv, whose values are not clipped.
+  spdlog::set_level(spdlog::level::err);
   const int rc = run_simulate(so);
   spdlog::set_level(level);
   if (rc != kExitOk) throw Failure(rc, fmt::format("simulate failed (exit {}) in {}", rc, so.out_dir));

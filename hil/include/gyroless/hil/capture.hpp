@@ -51,6 +51,10 @@ using CaptureMessageSink = std::function<void(const std::string&)>;
 CaptureResult read_capture(std::istream& in, const std::string& name,
                            const CaptureSettings& settings, const CaptureMessageSink& on_error = {});
 
+/// `gyroless-hil decode`: prints read_capture()'s RATES.csv of `path` to stdout. Exit 0, 65 bad
+/// lines or frames (the good ones are printed), 66 cannot open, 74 read error.
+int run_decode(const std::string& path, int node_id);
+
 /// True when `path` names a candump log: it ends in ".log", or its first byte is '('.
 bool looks_like_candump(const std::string& path);
 

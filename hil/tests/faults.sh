@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Fault scenarios end to end: gyroless-hil simulate --fault KIND, then gyroless-hil run, which
+# checks each scenario's expect.toml (docs/hil.md, "Fault scenarios").
+#   faults.sh offline HIL DAEMON WORK   every scenario through gyrolessd --replay (no bus)
+#   faults.sh live    HIL DAEMON WORK   every scenario through the live daemon on vcan0, all in
+#                                       ONE with-vcan boot (a QEMU boot costs 30-60 s here), plus
+#                                       the golden HIL case (tests/hil_golden/check.sh live)
+# WORK must not be under /tmp. Exit 77 = skipped (this gyrolessd has no live mode).
+set -euo pipefail
+mode=$1 hil=$2 daemon=$3 work=$4
+here=$(cd "$(dirname "$0")" && pwd)
+repo=$(cd "$here/../.." && pwd)
+scenarios=(none stuck saturated silent corrupt repeat reorder burst link-down)
+rm -rf "$work" && mkdir -p "$work" && cd "$work"
+if [ "$mode" = live ] && "$daemon" --help | grep -q "Live mode (SocketCAN) is not available"; then
+  echo "SKIP: this gyrolessd has no live mode yet"; exit 77
+fi
+for f in "${scenarios[@]}"; do
+  window=()
+  # link-down: 20 ms, so that the counter advance stays within max_counter_gap (100).
+  [ "$f" = link-down ] && window=(--fault-start 0.1 --fault-end 0.12)
+  "$hil" -q simulate --scenario rocket --clusters 2 --adc-bits 16 --sensitivity-v-per-g 0.0125 \
+      --fault "$f" "${window[@]}" --out "sim-$f"
+done
+script=$work/all.sh
+{
+  echo 'set -u; fail=0'
+  for f in "${scenarios[@]}"; do
+    if [ "$mode" = offline ]; then
+      echo "'$hil' -q run --offline --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
+    else
+      echo "'$hil' -q run --no-vm --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
+    fi
+    echo "echo \"== $f: \$(tail -1 run-$f.txt)\""
+  done
+  if [ "$mode" = live ]; then
+    echo "'$repo/tests/hil_golden/check.sh' live '$hil' '$daemon' '$work/golden' || fail=1"
+  fi
+  echo 'exit $fail'
+} > "$script"
+if [ "$mode" = offline ]; then
+  bash "$script"
+else
+  "$repo/hil/vm/with-vcan" --timeout 600 -- bash "$script"
+fi
