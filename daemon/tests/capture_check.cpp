@@ -8,7 +8,8 @@
 //     with it within REF_TOL sigma (same pipeline, same samples);
 //   * counts: --min-estimates, --min-degraded / --max-degraded, --expect-stopping (the last
 //     health frame says "stopping"), and that rate-state counters never skip or repeat
-//     (--allow-gaps to permit lost frames).
+//     (--allow-gaps to permit lost frames), --expect-fused FROM:TO:N (every estimate with a
+//     sample time in [FROM, TO) s fused exactly N clusters; repeatable).
 // Truth rows are matched at the estimate's microsecond, or interpolated linearly between the
 // neighbouring rows. Prints one summary line; exit 0 when every check passes, 1 when one fails, 2 on bad usage
 // or unreadable input. Optionally writes the estimates as RATES.csv (--rates-out).
@@ -44,6 +45,11 @@ struct Args {
   long max_degraded = -1;
   bool expect_stopping = false;
   bool allow_gaps = false;
+  struct Fused {
+    double from, to;
+    int clusters;
+  };
+  std::vector<Fused> fused;  // --expect-fused FROM:TO:N
 };
 
 [[noreturn]] void usage(const char* why) {
@@ -51,7 +57,8 @@ struct Args {
                "capture_check: %s\nusage: gyrolessd_capture_check --capture LOG --truth "
                "truth.csv [--reference REF.log] [--node-id N] [--k K] [--min-coverage F] "
                "[--ref-tol SIGMAS] [--min-estimates N] [--min-degraded N] [--max-degraded N] "
-               "[--expect-stopping] [--allow-gaps] [--rates-out RATES.csv]\n",
+               "[--expect-stopping] [--allow-gaps] [--expect-fused FROM_S:TO_S:N]... "
+               "[--rates-out RATES.csv]\n",
                why);
   std::exit(2);
 }
@@ -77,6 +84,13 @@ Args parse(int argc, char** argv) {
     else if (o == "--max-degraded") a.max_degraded = std::atol(val().c_str());
     else if (o == "--expect-stopping") a.expect_stopping = true;
     else if (o == "--allow-gaps") a.allow_gaps = true;
+    else if (o == "--expect-fused") {
+      Args::Fused f{};
+      if (std::sscanf(val().c_str(), "%lf:%lf:%d", &f.from, &f.to, &f.clusters) != 3) {
+        usage("--expect-fused wants FROM_S:TO_S:CLUSTERS");
+      }
+      a.fused.push_back(f);
+    }
     else usage(("unknown option " + o).c_str());
   }
   if (a.capture.empty() || a.truth.empty()) usage("--capture and --truth are required");
@@ -210,6 +224,14 @@ int main(int argc, char** argv) {
       for (double x : v) std::fprintf(csv, ",%.9g", x);
       for (double x : sg) std::fprintf(csv, ",%.9g", x);
       std::fprintf(csv, ",%d,%d,%d\n", s.clusters_fused, static_cast<int>(s.quality), s.flags);
+    }
+    for (const auto& fu : a.fused) {
+      const double t = s.timestamp_us * 1e-6;
+      if (t >= fu.from && t < fu.to && s.clusters_fused != fu.clusters) {
+        fail("estimate at t = " + std::to_string(t) + " s fused " +
+             std::to_string(s.clusters_fused) + " clusters, expected " +
+             std::to_string(fu.clusters));
+      }
     }
     if (s.quality == gyroless::Quality::kInvalid || s.clusters_fused != s.clusters_configured) {
       continue;

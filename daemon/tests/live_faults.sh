@@ -9,7 +9,7 @@ source "$(dirname "$0")/live_common.sh"
 
 simulate sim 0.1
 with_can sim/config.toml normal.toml "stale_timeout_s = 5.0" "deadline_s = 0.02"
-with_can sim/config.toml silent.toml "stale_timeout_s = 0.02" "deadline_s = 0.004"
+with_can sim/config.toml silent.toml "stale_timeout_s = 0.05" "deadline_s = 0.004"
 stretch sim/samples.log all.log 4
 head -n 200 all.log > first.log    # instants 0..99
 tail -n +201 all.log > second.log  # instants 100..199
@@ -53,8 +53,11 @@ expect_log downup.txt "rejected 0 \[none\]" "downup: no frame rejected after the
 expect_log silent.txt "cluster 2: stale" "silent: cluster 2 marked stale"
 expect_log silent.txt "cluster 2: samples again" "silent: cluster 2 back"
 expect_log silent.txt ", 40 missing," "silent: the 40 lost samples are counted"
-# 40 silent instants, plus the one at which cluster 2 returns (its first frame comes after
-# cluster 1's, which completes the set while cluster 2 is still stale).
+# Instants 60..99 (t 0.030..0.0495 s) from cluster 1 alone; from instant 102 on, both again
+# (cluster 2's first frame back comes after cluster 1's, which completes that set while
+# cluster 2 is still stale). Elsewhere a few sets may be degraded when the QEMU guest stalls
+# the player for longer than the timeouts; that is what the slack in --max-degraded is for.
 "$check" --capture silent.capture.log --truth sim/truth.csv --min-estimates "$n" \
-    --min-degraded 40 --max-degraded 41 --expect-stopping || fail "silent cluster"
+    --expect-fused 0.030:0.0499:1 --expect-fused 0.0509:1.0:2 \
+    --min-degraded 40 --max-degraded 46 --expect-stopping || fail "silent cluster"
 echo "ok: live faults on vcan0 (interface down/up, silent cluster)"

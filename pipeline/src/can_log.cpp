@@ -1,5 +1,7 @@
 #include "gyroless/pipeline/can_log.hpp"
 
+#include "gyroless/pipeline/health.hpp"
+
 #include <algorithm>
 #include <array>
 #include <cerrno>
@@ -45,15 +47,9 @@ bool CanLogWriter::write(const Estimate& e) noexcept {
 
 bool CanLogWriter::write_health(double t, can::Health page,
                                 std::span<const can::HealthEntry> entries) noexcept {
-  page.clusters_configured = static_cast<std::uint8_t>(std::min<std::size_t>(clusters_, 255));
-  page.first_index = health_.next_first_index(clusters_);
-  page.entries = {};
-  for (std::size_t i = 0; i < can::kHealthEntries; ++i) {
-    const std::size_t c = page.first_index + i;
-    if (c >= entries.size() || c >= 255) break;
-    page.entries[i] = entries[c];
-  }
-  const can::Frame f = health_.encode(page);
+  // entries has one entry per configured cluster (clusters_ of them).
+  const can::Frame f =
+      encode_health_page(health_, page, entries.first(std::min(entries.size(), clusters_)));
   if (!have_health_) {
     have_health_ = true;
     next_health_t_ = t + period_s_;

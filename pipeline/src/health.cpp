@@ -1,5 +1,7 @@
 #include "gyroless/pipeline/health.hpp"
 
+#include <algorithm>
+
 namespace gyroless {
 
 can::DaemonState daemon_state_of(Quality q) noexcept {
@@ -9,6 +11,20 @@ can::DaemonState daemon_state_of(Quality q) noexcept {
     case Quality::kInvalid: return can::DaemonState::kNoOutput;
   }
   return can::DaemonState::kNoOutput;
+}
+
+can::Frame encode_health_page(can::HealthOutput& encoder, can::Health page,
+                              std::span<const can::HealthEntry> entries) noexcept {
+  const std::size_t clusters = entries.size();
+  page.clusters_configured = static_cast<std::uint8_t>(std::min<std::size_t>(clusters, 255));
+  page.first_index = encoder.next_first_index(clusters);
+  page.entries = {};
+  for (std::size_t i = 0; i < can::kHealthEntries; ++i) {
+    const std::size_t c = page.first_index + i;
+    if (c >= entries.size() || c >= 255) break;
+    page.entries[i] = entries[c];
+  }
+  return encoder.encode(page);
 }
 
 HealthTracker::HealthTracker(const Config& config)

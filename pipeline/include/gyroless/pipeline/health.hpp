@@ -18,6 +18,12 @@ namespace gyroless {
 /// The daemon state a published estimate stands for.
 can::DaemonState daemon_state_of(Quality q) noexcept;
 
+/// Encodes the next health page: `page` holds the state and counters; clusters_configured,
+/// first_index (the encoder's page cycling) and the page's entries are filled in from
+/// `entries` (one per configured cluster).
+can::Frame encode_health_page(can::HealthOutput& encoder, can::Health page,
+                              std::span<const can::HealthEntry> entries) noexcept;
+
 class HealthTracker {
  public:
   /// One entry per configured cluster, in configuration order; stale after
