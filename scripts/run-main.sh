@@ -1,10 +1,9 @@
 #!/usr/bin/env bash
-# The main job: simulate the paper's spinning rocket, estimate its angular rates with gyrolessd,
-# and compare them with the truth (docs/hil.md).
+# The main job: simulate the paper's spinning rocket, fly it through the real gyrolessd over a
+# virtual CAN bus (gyroless-hil run: vcan natively, or in a QEMU guest where the kernel has no
+# CAN), and compare the estimated rates with the truth (docs/hil.md).
 #
-# For now this is the OFFLINE chain: gyroless-hil simulate -> gyrolessd --replay -> gyroless-hil
-# compare. A later issue replaces it with a HIL run over vcan (the daemon reading a virtual CAN
-# bus that gyroless-hil drives), once the CAN protocol, the live daemon and the vcan harness land.
+# --offline runs the same chain without a bus: gyrolessd --replay instead of the live daemon.
 #
 # Safe on a fresh Debian 12: scripts/deps.sh installs the missing packages first.
 set -Eeuo pipefail
@@ -13,8 +12,10 @@ usage() {
   cat <<'EOF'
 Usage: scripts/run-main.sh [options]
 
-Simulates the paper's rocket (nominal launch, 0.25 s, the paper's sensor errors), replays it
-through gyrolessd and compares the estimated rates with the truth.
+Simulates the paper's rocket (nominal launch, 0.25 s, the paper's sensor errors), plays it as
+CAN FD sample frames onto vcan0 into the live gyrolessd (gyroless-hil run; in a QEMU guest when
+this kernel has no CAN), captures the daemon's output frames, compares the estimated rates with
+the truth, and writes a report with plots.
 
 Options:
   --clusters N     clusters in the Figure-2 layout (default 10; the paper used 2/10/100/500)
@@ -22,12 +23,15 @@ Options:
                    (merhav is simulated at 32 kHz: it needs >= 3 samples per vibration period)
   --out DIR        output folder (default out/main in the repository)
   --max-rms LIST   acceptance limits passed to compare, e.g. p=0.5,q=0.1 (exit 1 if exceeded)
-  --sweep LIST     also run these cluster counts (e.g. 2,10,100,500) and print an RMS table
+  --sweep LIST     also run these cluster counts (e.g. 2,10,100,500) offline and print an RMS table
+  --offline        no bus: gyrolessd --replay of the same frames instead of the live daemon
+  --speed F        replay speed factor for the bus run (default 1 = real time)
   -h, --help       this text
 
-Writes DIR/sim/{samples,truth}.csv, DIR/config.toml, DIR/rates.csv, DIR/report.md and
-DIR/summary.json. Exits non-zero if any step fails (with compare's code: 1 = a --max-rms limit
-was exceeded). JOBS=N sets the build parallelism (default: nproc).
+Writes DIR/sim/ (samples.log, truth.csv, config.toml, expect.toml), DIR/run/ (report.md,
+summary.json, plots/*.png, capture.log, daemon.log, checks.txt, replay.json) and, for the
+offline replay of samples.csv, DIR/rates.csv. Exits non-zero if any step fails (1 = a scenario
+check or a --max-rms limit failed). JOBS=N sets the build parallelism (default: nproc).
 EOF
 }
 
@@ -38,6 +42,8 @@ method=gls
 out="$repo/out/main"
 max_rms=""
 sweep=""
+offline=0
+speed=1
 step="parsing the command line"
 
 die() {
@@ -53,6 +59,8 @@ parse_args() {
       --out) [ $# -ge 2 ] || die "--out needs a value"; out=$2; shift 2 ;;
       --max-rms) [ $# -ge 2 ] || die "--max-rms needs a value"; max_rms=$2; shift 2 ;;
       --sweep) [ $# -ge 2 ] || die "--sweep needs a value"; sweep=$2; shift 2 ;;
+      --offline) offline=1; shift ;;
+      --speed) [ $# -ge 2 ] || die "--speed needs a value"; speed=$2; shift 2 ;;
       -h | --help) usage; exit 0 ;;
       *) usage >&2; die "unknown option: $1" ;;
     esac
@@ -67,8 +75,13 @@ parse_args() {
   # Merhav integrates over one vibration period (1 kHz): at 2 kHz it would have 2 samples per
   # period and report every instant invalid. 32 samples per period is comfortable.
   if [ "$method" = merhav ]; then rate=32000; else rate=2000; fi
+  [[ $speed =~ ^[0-9]+([.][0-9]+)?$ ]] || die "--speed must be a positive number, got '$speed'"
   mkdir -p "$out"
   out=$(cd "$out" && pwd)
+  case "$out" in
+    /tmp | /tmp/*) [ "$offline" = 1 ] ||
+      die "--out $out: the QEMU guest of the bus run has its own /tmp; choose another folder" ;;
+  esac
 }
 
 on_error() {
@@ -138,19 +151,45 @@ run_sweep() {
   done
 }
 
+# run_hil: the main job proper, over the bus. The rocket is simulated with a 16-bit ADC at
+# 12.5 mV/g: the paper's 12.2 mg quantisation step, but +-400 g, because the vibrating sensors'
+# Coriolis channels reach ~330 g (docs/simulator.md) and would saturate the paper's 12-bit +-25 g
+# converter, whose frames the daemon rightly rejects.
+run_hil() {
+  rm -rf "$out/run" "$out/sim"
+  banner "simulating the rocket: $clusters clusters, paper errors, $rate Hz, 0.25 s -> $out/sim"
+  "$hil" -q simulate --scenario rocket --clusters "$clusters" --errors paper --rate "$rate" \
+         --adc-bits 16 --sensitivity-v-per-g 0.0125 --out "$out/sim"
+  sed -i "s/^method = \"gls\"\$/method = \"$method\"/" "$out/sim/config.toml"
+  local args=(run --sim "$out/sim" --out "$out/run" --gyrolessd "$daemon" --speed "$speed")
+  if [ "$offline" = 1 ]; then
+    banner "gyroless-hil run --offline: gyrolessd --replay of the frames (no bus)"
+    args+=(--offline)
+  else
+    banner "gyroless-hil run: the live gyrolessd on vcan0 ($("$repo/hil/vm/with-vcan" --probe))"
+  fi
+  (cd "$out" && "$hil" "${args[@]}")
+  if [ -n "$max_rms" ]; then
+    banner "acceptance limits on the bus run's estimates"
+    (cd "$out/run" && "$hil" -q compare --truth ../sim/truth.csv --rates capture.log \
+       --max-rms "$max_rms") | tee "$out/run/acceptance.txt"
+  fi
+}
+
 main() {
   parse_args "$@"
   trap on_error ERR
   local start=$SECONDS
   install_deps
   build_tools
-  run_chain "$out" "$clusters" yes
+  run_hil
   [ -z "$sweep" ] || run_sweep
   step="finishing"
   echo
   echo "run-main: done in $((SECONDS - start)) s (method $method, $clusters clusters)."
-  echo "report:   $out/report.md"
-  echo "summary:  $out/summary.json"
+  echo "report:   $out/run/report.md"
+  echo "plots:    $out/run/plots/ (p q r pdot qdot rdot .png: estimated vs true)"
+  echo "checks:   $out/run/checks.txt"
 }
 
 main "$@"

@@ -247,18 +247,45 @@ std::string us(double ns) { return fmt::format("{:.1f} µs", ns * 1e-3); }
 
 std::vector<std::pair<std::string, std::uint64_t>> count_rejections(const std::string& log_path,
                                                                     bool* found) {
-  std::map<std::string, std::uint64_t> by;
+  // The live daemon's "final counters: ... rejected 10 [counter-jump 10, bad-crc 2], ..." line
+  // wins (it logs only the first rejection of each kind); else one "rejected frame: KIND (" line
+  // per frame, as gyrolessd --replay logs them.
+  std::map<std::string, std::uint64_t> by, final_by;
+  bool any = false, have_final = false;
   std::ifstream in(log_path);
   std::string line;
   static constexpr std::string_view kKey = "rejected frame: ";
-  bool any = false;
+  static constexpr std::string_view kFinal = "final counters:";
   while (std::getline(in, line)) {
+    if (const std::size_t f = line.find(kFinal); f != std::string::npos) {
+      const std::size_t r = line.find(" rejected ", f);
+      if (r == std::string::npos) continue;
+      final_by.clear();
+      have_final = true;
+      const std::size_t open = line.find('[', r);
+      const std::size_t comma = line.find(',', r);
+      if (open == std::string::npos || (comma != std::string::npos && comma < open)) continue;
+      const std::size_t close = line.find(']', open);
+      std::istringstream items(line.substr(open + 1, close - open - 1));
+      std::string item;
+      while (std::getline(items, item, ',')) {
+        std::istringstream kv(item);
+        std::string kind;
+        std::uint64_t n = 0;
+        if (kv >> kind >> n) final_by[kind] += n;
+      }
+      continue;
+    }
     const std::size_t p = line.find(kKey);
     if (p == std::string::npos) continue;
-    const std::size_t s = p + kKey.size();
-    const std::size_t e = line.find(' ', s);
-    ++by[line.substr(s, e == std::string::npos ? std::string::npos : e - s)];
+    const std::size_t st = p + kKey.size();
+    const std::size_t e = line.find(' ', st);
+    ++by[line.substr(st, e == std::string::npos ? std::string::npos : e - st)];
     any = true;
+  }
+  if (have_final) {
+    if (found) *found = true;
+    return {final_by.begin(), final_by.end()};
   }
   if (found) *found = any;
   return {by.begin(), by.end()};
@@ -565,6 +592,10 @@ int run_run(const RunOptions& o) {
       write_text(capture_path, capture.candump_log(o.iface));
       extras.bus.emplace_back("mode", fmt::format("live on {} ({})", o.iface,
                                                   qemu ? "QEMU guest" : "native"));
+      if (qemu)
+        extras.notes.push_back("This run was in the QEMU guest of hil/vm/with-vcan (TCG, "
+                               "14-30x slower than the host, docs/vcan.md): lateness and "
+                               "latency figures measure the emulator, not the daemon.");
       extras.bus.emplace_back("frames in: sample frames in the log", std::to_string(sent.frames.size()));
       extras.bus.emplace_back("frames sent / dropped (ENOBUFS) / send errors",
                               fmt::format("{} / {} / {}", rep.stats.sent, rep.stats.dropped,

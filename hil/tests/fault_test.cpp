@@ -358,5 +358,31 @@ TEST(Rejections, CountedByKindFromTheDaemonLog) {
   EXPECT_EQ(by[1].second, 1u);
 }
 
+TEST(Rejections, TheLiveDaemonsFinalCountersWin) {
+  const auto path = std::filesystem::temp_directory_path() / "gyroless_daemon_live_log.txt";
+  {
+    std::ofstream out(path);
+    out << "x [warning] cluster 1: rejected frame: counter-jump (...); further counter-jump "
+           "rejections are counted in the stats\n"
+           "x [info] final counters: in 1000 frames (442/s), 990 samples, 0 ignored, rejected 12 "
+           "[counter-jump 10, bad-crc 2], 10 missing, 4 late\n";
+  }
+  bool found = false;
+  const auto by = count_rejections(path.string(), &found);
+  EXPECT_TRUE(found);
+  ASSERT_EQ(by.size(), 2u);
+  EXPECT_EQ(by[0].first, "bad-crc");
+  EXPECT_EQ(by[0].second, 2u);
+  EXPECT_EQ(by[1].first, "counter-jump");
+  EXPECT_EQ(by[1].second, 10u);
+  {
+    std::ofstream out(path);
+    out << "x [info] final counters: in 1000 frames (442/s), 1000 samples, 0 ignored, rejected 0, "
+           "0 missing\n";
+  }
+  EXPECT_TRUE(count_rejections(path.string(), &found).empty());
+  EXPECT_TRUE(found);
+}
+
 }  // namespace
 }  // namespace gyroless::hil
