@@ -11,6 +11,11 @@ target_include_directories(gyroless_estimator PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(gyroless_estimator PUBLIC gyroless::core)
 gyroless_target_defaults(gyroless_estimator)
+# The per-sample estimators are the daemon's hot path (issue 2's budget: 1 us per
+# cluster-sample for GLS). -O3 unrolls and vectorises their fixed-size loops (about 1.3x fewer
+# instructions than -O2, bench/README figures); it stays portable (no -march). Optimised builds
+# only: the Debug / sanitizer builds keep their own flags.
+target_compile_options(gyroless_estimator PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O3>)
 
 if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(estimator_test LABELS unit

@@ -22,6 +22,9 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <algorithm>
+#include <utility>
+
 namespace gyroless {
 
 namespace {
@@ -50,134 +53,233 @@ constexpr int sym_index(int a, int b) noexcept {
 /// Levi-Civita symbol for distinct a, b, c.
 constexpr double levi(int a, int b) noexcept { return (b - a + 3) % 3 == 1 ? 1.0 : -1.0; }
 
-struct Row {
-  int n{0};
-  std::array<int, 4> col{};
-  std::array<double, 4> val{};
-  void add(int c, double v) noexcept {
-    col[static_cast<std::size_t>(n)] = c;
-    val[static_cast<std::size_t>(n)] = v;
-    ++n;
+/// Inverse of a symmetric 3x3 matrix by cofactors, reading its upper triangle only. A
+/// singular input gives non-finite entries, which the callers test for.
+template <typename M>
+Mat3 sym_inverse(const Eigen::MatrixBase<M>& m) noexcept {
+  const double m00 = m(0, 0), m01 = m(0, 1), m02 = m(0, 2);
+  const double m11 = m(1, 1), m12 = m(1, 2), m22 = m(2, 2);
+  const double c00 = m11 * m22 - m12 * m12;
+  const double c01 = m02 * m12 - m01 * m22;
+  const double c02 = m01 * m12 - m02 * m11;
+  const double c11 = m00 * m22 - m02 * m02;
+  const double c12 = m01 * m02 - m00 * m12;
+  const double c22 = m00 * m11 - m01 * m01;
+  const double inv_det = 1.0 / (m00 * c00 + m01 * c01 + m02 * c02);
+  Mat3 out;
+  out << c00, c01, c02, c01, c11, c12, c02, c12, c22;
+  return out * inv_det;
+}
+
+/// Inverse of SensorUncertainty::covariance(f) (the GLS weight of one sensor), written out:
+///   C^2 (|f|^2 I + f f^T) + (S^2 - 2 C^2) diag(f o f) + white I.
+Mat3 weight_at(const SensorUncertainty& u, const Vec3& f) noexcept {
+  const double c2 = u.cross_axis_sigma * u.cross_axis_sigma;
+  const double d2 = u.scale_sigma * u.scale_sigma - 2.0 * c2;
+  const double white = u.white_variance();
+  const Vec3 f2 = f.cwiseAbs2();
+  const double n2 = f2.sum();
+  Mat3 cov;
+  cov(0, 0) = c2 * (n2 + f2[0]) + d2 * f2[0] + white;
+  cov(1, 1) = c2 * (n2 + f2[1]) + d2 * f2[1] + white;
+  cov(2, 2) = c2 * (n2 + f2[2]) + d2 * f2[2] + white;
+  cov(0, 1) = c2 * f[0] * f[1];
+  cov(0, 2) = c2 * f[0] * f[2];
+  cov(1, 2) = c2 * f[1] * f[2];
+  return sym_inverse(cov);
+}
+
+/// LDL^T of a symmetric 3x3 matrix (no pivoting: the Gauss-Newton Hessian is positive
+/// semi-definite) and the solve. ok() is false when a pivot is not positive against the
+/// largest diagonal entry (1e-14): the rate is not determined.
+struct Ldlt3 {
+  double d0{0}, d1{0}, d2{0}, l10{0}, l20{0}, l21{0};
+  bool positive{false};
+  explicit Ldlt3(const Mat3& h) noexcept {
+    const double scale = 1e-14 * std::max({std::abs(h(0, 0)), std::abs(h(1, 1)), std::abs(h(2, 2))});
+    d0 = h(0, 0);
+    if (!(d0 > scale)) return;
+    l10 = h(1, 0) / d0;
+    l20 = h(2, 0) / d0;
+    d1 = h(1, 1) - l10 * l10 * d0;
+    if (!(d1 > scale)) return;
+    l21 = (h(2, 1) - l20 * l10 * d0) / d1;
+    d2 = h(2, 2) - l20 * l20 * d0 - l21 * l21 * d1;
+    positive = d2 > scale;
+  }
+  bool ok() const noexcept { return positive; }
+  Vec3 solve(const Vec3& b) const noexcept {
+    const double z0 = b[0];
+    const double z1 = b[1] - l10 * z0;
+    const double z2 = b[2] - l20 * z0 - l21 * z1;
+    const double x2 = z2 / d2;
+    const double x1 = z1 / d1 - l21 * x2;
+    const double x0 = z0 / d0 - l10 * x1 - l20 * x2;
+    return {x0, x1, x2};
   }
 };
 
+/// The linear stage, y_i - a~_i = A_i x, for a sensor at rho e_j moving at nu e_j (F0: rho =
+/// nu = 0). Row k of A_i is
+///   f0_k (1),  W2(k, j) (rho),  and for k != j, with l = 3 - k - j:
+///   alpha_l (rho levi(k, l): alpha x r),  c_l (2 nu levi(k, l): 2 c x v).
+/// Every column of A_i therefore has at most one non-zero: A_i = B_j diag(g_i), with B_j a
+/// constant 0/+-1 pattern of 10 active columns (AxisPattern) and g_i = (1, rho, rho, 2 nu)
+/// per column group. All products with A_i below go through that pattern.
 struct Design {
-  std::array<Row, kChannels> rows;
-  Channels rhs;  // y - a~
+  std::array<double, kSensors> rho{};  // coordinate of sensor i on its axis
+  std::array<double, kSensors> nu{};   // its body-relative velocity along it
+  Channels rhs;                        // y - a~
 };
+
+/// The axis sensor i lies on (F0: 0, with rho = 0 it only has the f0 columns).
+constexpr int sensor_axis(int i) noexcept { return i == 0 ? 0 : (i - 1) % 3; }
 
 Design make_design(const SensorKinematics& k, const Channels& y) noexcept {
   Design d;
   for (int i = 0; i < kSensors; ++i) {
     const auto ui = static_cast<std::size_t>(i);
-    const int j = i == 0 ? 0 : (i - 1) % 3;   // the axis the sensor lies on
-    const double rho = k.r[ui][j];            // its coordinate on that axis
-    const double nu = k.v[ui][j];             // its body-relative velocity along it
-    for (int kk = 0; kk < 3; ++kk) {
-      Row& row = d.rows[static_cast<std::size_t>(3 * i + kk)];
-      row.add(kk, 1.0);                                            // f0
-      if (i == 0) continue;
-      row.add(sym_index(kk, j), rho);                              // W2 r
-      if (kk == j) continue;
-      const int l = 3 - kk - j;
-      row.add(3 + l, rho * levi(kk, l));                           // alpha x r
-      if (nu != 0.0) row.add(12 + l, 2.0 * nu * levi(kk, l));      // 2 c x v
-    }
+    const int j = sensor_axis(i);
+    d.rho[ui] = k.r[ui][j];
+    d.nu[ui] = k.v[ui][j];
   }
   d.rhs = y;
   for (int i = 0; i < kSensors; ++i) d.rhs.segment<3>(3 * i) -= k.a_rel[static_cast<std::size_t>(i)];
   return d;
 }
 
-/// x(theta) -> model prediction A x (without a~).
-double row_dot(const Row& r, const Vec15& x) noexcept {
-  double acc = 0.0;
-  for (int a = 0; a < r.n; ++a)
-    acc += r.val[static_cast<std::size_t>(a)] * x[r.col[static_cast<std::size_t>(a)]];
-  return acc;
+/// B_j of Design: active column a sits on row row[a] with sign sign[a].
+struct AxisPattern {
+  std::array<int, 10> col;
+  std::array<int, 10> row;
+  std::array<double, 10> sign;
+};
+constexpr AxisPattern axis_pattern(int j) noexcept {
+  AxisPattern p{};
+  for (int kk = 0; kk < 3; ++kk) {
+    p.col[static_cast<std::size_t>(kk)] = kk;  // f0_k
+    p.row[static_cast<std::size_t>(kk)] = kk;
+    p.sign[static_cast<std::size_t>(kk)] = 1.0;
+    p.col[static_cast<std::size_t>(3 + kk)] = sym_index(kk, j);  // W2(k, j)
+    p.row[static_cast<std::size_t>(3 + kk)] = kk;
+    p.sign[static_cast<std::size_t>(3 + kk)] = 1.0;
+  }
+  for (int a = 0; a < 2; ++a) {
+    const int l = (j + 1 + a) % 3;
+    const int kk = 3 - l - j;
+    const auto ia = static_cast<std::size_t>(6 + a);
+    const auto ic = static_cast<std::size_t>(8 + a);
+    p.col[ia] = 3 + l;  // alpha_l
+    p.col[ic] = 12 + l;  // c_l
+    p.row[ia] = p.row[ic] = kk;
+    p.sign[ia] = p.sign[ic] = levi(kk, l);
+  }
+  return p;
 }
 
-/// N = sum_i A_i^T W_i A_i and b = sum_i A_i^T W_i (y_i - a~_i), from the block structure of
-/// A_i rather than its rows. A sensor at rho e_j moving at nu e_j has
-///   A_i = [ I | rho I (on the s columns W2(k, j)) | rho P | 2 nu P ],
-/// where P (3x2) selects, with the Levi-Civita sign, the two cross axes l != j: the alpha_l and
-/// c_l columns act on row k = 3 - l - j only. Every block of A^T W A is then W, W P or P^T W P
-/// times a scalar: 63 multiply-adds a sensor, no index lists.
-void accumulate(const Design& d, const SensorKinematics& k, const Weights& wt, Mat15& n,
-                Vec15& b) noexcept {
+/// The signed column scales g_a sign_a of a sensor at rho, nu on axis j.
+inline std::array<double, 10> column_scales(const AxisPattern& p, double rho,
+                                            double nu) noexcept __attribute__((always_inline));
+inline std::array<double, 10> column_scales(const AxisPattern& p, double rho, double nu) noexcept {
+  std::array<double, 10> g{};
+  for (std::size_t a = 0; a < 3; ++a) g[a] = 1.0;
+  for (std::size_t a = 3; a < 6; ++a) g[a] = rho;
+  for (std::size_t a = 6; a < 8; ++a) g[a] = rho * p.sign[a];
+  for (std::size_t a = 8; a < 10; ++a) g[a] = 2.0 * nu * p.sign[a];
+  return g;
+}
+
+/// One entry of the upper triangle a sensor on axis j adds to: N(lo, hi) += g_a g_c W(ra, rc).
+struct PairTerm {
+  int lo, hi, ra, rc;
+  std::size_t a, c;
+};
+constexpr std::array<PairTerm, 55> pair_terms(int j) noexcept {
+  const AxisPattern p = axis_pattern(j);
+  std::array<PairTerm, 55> out{};
+  std::size_t n = 0;
+  for (std::size_t a = 0; a < 10; ++a)
+    for (std::size_t c = a; c < 10; ++c) {
+      out[n++] = PairTerm{std::min(p.col[a], p.col[c]), std::max(p.col[a], p.col[c]), p.row[a],
+                          p.row[c], a, c};
+    }
+  return out;
+}
+template <int J>
+inline constexpr std::array<PairTerm, 55> kPairTerms = pair_terms(J);
+template <int J>
+inline constexpr AxisPattern kPattern = axis_pattern(J);
+
+// Fold expressions over the constant tables: every index below is a compile-time constant,
+// so each term is one load-multiply-add at a fixed address.
+template <int J, std::size_t... I>
+void add_pairs(const Mat3& w, const std::array<double, 10>& g, Mat15& t,
+               std::index_sequence<I...>) noexcept {
+  ((t(kPairTerms<J>[I].lo, kPairTerms<J>[I].hi) +=
+    g[kPairTerms<J>[I].a] * g[kPairTerms<J>[I].c] * w(kPairTerms<J>[I].ra, kPairTerms<J>[I].rc)),
+   ...);
+}
+template <int J, std::size_t... A>
+void add_rhs(const Vec3& wr, const std::array<double, 10>& g, Vec15& b,
+             std::index_sequence<A...>) noexcept {
+  ((b[kPattern<J>.col[A]] += g[A] * wr[kPattern<J>.row[A]]), ...);
+}
+template <int J, std::size_t... A>
+void add_prediction(const Vec15& x, const std::array<double, 10>& g, Vec3& out,
+                    std::index_sequence<A...>) noexcept {
+  ((out[kPattern<J>.row[A + 3]] += g[A + 3] * x[kPattern<J>.col[A + 3]]), ...);
+}
+
+template <int J>
+Vec3 predict_on_axis(double rho, double nu, const Vec15& x) noexcept {
+  const std::array<double, 10> g = column_scales(kPattern<J>, rho, nu);
+  Vec3 out = x.head<3>();
+  add_prediction<J>(x, g, out, std::make_index_sequence<7>{});
+  return out;
+}
+
+/// A_i x: the model prediction of sensor i without a~.
+inline __attribute__((always_inline)) Vec3 predict(const Design& d, int i, const Vec15& x) noexcept {
+  if (i == 0) return x.head<3>();
+  const auto ui = static_cast<std::size_t>(i);
+  switch (sensor_axis(i)) {
+    case 0: return predict_on_axis<0>(d.rho[ui], d.nu[ui], x);
+    case 1: return predict_on_axis<1>(d.rho[ui], d.nu[ui], x);
+    default: return predict_on_axis<2>(d.rho[ui], d.nu[ui], x);
+  }
+}
+
+/// N = sum_i A_i^T W_i A_i and b = sum_i A_i^T W_i (y_i - a~_i) through the pattern:
+///   N(col_a, col_b) += g_a g_b W_i(row_a, row_b),  b(col_a) += g_a (W_i r_i)(row_a),
+/// 55 multiply-adds a sensor on one triangle, with the pattern known at compile time.
+/// Adds one sensor on axis J to the upper triangle of N and to b.
+template <int J>
+void accumulate_sensor(const Mat3& w, const Vec3& wr, double rho, double nu, Mat15& t,
+                       Vec15& b) noexcept {
+  const std::array<double, 10> g = column_scales(kPattern<J>, rho, nu);
+  add_rhs<J>(wr, g, b, std::make_index_sequence<10>{});
+  add_pairs<J>(w, g, t, std::make_index_sequence<55>{});
+}
+
+/// Only N's upper triangle is formed: the elimination in reduce() reads nothing else.
+void accumulate(const Design& d, const Weights& wt, Mat15& n, Vec15& b) noexcept {
   n.setZero();
   b.setZero();
-  for (int i = 0; i < kSensors; ++i) {
+  {
+    const Mat3& w = wt.w[0];
+    n.topLeftCorner<3, 3>() = w;
+    b.head<3>() = w.lazyProduct(d.rhs.head<3>());
+  }
+  for (int i = 1; i < kSensors; ++i) {
     const auto ui = static_cast<std::size_t>(i);
     const Mat3& w = wt.w[ui];
-    const Vec3 wr = w * d.rhs.segment<3>(3 * i);
-    n.topLeftCorner<3, 3>() += w;
-    b.head<3>() += wr;
-    if (i == 0) continue;
-    const int j = (i - 1) % 3;
-    const double rho = k.r[ui][j];
-    const double nu = k.v[ui][j];
-    const std::array<int, 3> cs = {sym_index(0, j), sym_index(1, j), sym_index(2, j)};
-    // The two cross axes l and the row each acts on (row(l) = 3 - l - j), with signs.
-    const std::array<int, 2> l = {(j + 1) % 3, (j + 2) % 3};
-    const std::array<int, 2> row = {l[1], l[0]};
-    const std::array<double, 2> sg = {levi(row[0], l[0]), levi(row[1], l[1])};
-    // W P (3x2) and P^T W P (2x2), P^T W r (2)
-    Eigen::Matrix<double, 3, 2> wp;
-    Eigen::Matrix2d pwp;
-    Eigen::Vector2d pwr;
-    for (int a = 0; a < 2; ++a) {
-      const auto ua = static_cast<std::size_t>(a);
-      wp.col(a) = sg[ua] * w.col(row[ua]);
-      pwr[a] = sg[ua] * wr[row[ua]];
-      for (int c = 0; c < 2; ++c) {
-        const auto uc = static_cast<std::size_t>(c);
-        pwp(a, c) = sg[ua] * sg[uc] * w(row[ua], row[uc]);
-      }
-    }
-    const double rho2 = rho * rho;
-    for (int r = 0; r < 3; ++r) {
-      const int sr = cs[static_cast<std::size_t>(r)];
-      b[sr] += rho * wr[r];
-      for (int c = 0; c < 3; ++c) {
-        const int sc = cs[static_cast<std::size_t>(c)];
-        n(r, sc) += rho * w(r, c);   // (f0, s)
-        n(sc, r) += rho * w(c, r);
-        n(sr, sc) += rho2 * w(r, c);  // (s, s)
-      }
-      for (int a = 0; a < 2; ++a) {
-        const int ca = 3 + l[static_cast<std::size_t>(a)];
-        n(r, ca) += rho * wp(r, a);  // (f0, alpha)
-        n(ca, r) += rho * wp(r, a);
-        n(sr, ca) += rho2 * wp(r, a);  // (s, alpha)
-        n(ca, sr) += rho2 * wp(r, a);
-      }
-    }
-    for (int a = 0; a < 2; ++a) {
-      const int ca = 3 + l[static_cast<std::size_t>(a)];
-      b[ca] += rho * pwr[a];
-      for (int c = 0; c < 2; ++c) n(ca, 3 + l[static_cast<std::size_t>(c)]) += rho2 * pwp(a, c);
-    }
-    if (nu == 0.0) continue;
-    const double two_nu = 2.0 * nu;
-    for (int a = 0; a < 2; ++a) {
-      const int cc = 12 + l[static_cast<std::size_t>(a)];
-      b[cc] += two_nu * pwr[a];
-      for (int r = 0; r < 3; ++r) {
-        const int sr = cs[static_cast<std::size_t>(r)];
-        n(r, cc) += two_nu * wp(r, a);  // (f0, c)
-        n(cc, r) += two_nu * wp(r, a);
-        n(sr, cc) += two_nu * rho * wp(r, a);  // (s, c)
-        n(cc, sr) += two_nu * rho * wp(r, a);
-      }
-      for (int c = 0; c < 2; ++c) {
-        const int ca = 3 + l[static_cast<std::size_t>(c)];
-        const int cc2 = 12 + l[static_cast<std::size_t>(c)];
-        n(ca, cc) += two_nu * rho * pwp(c, a);  // (alpha, c)
-        n(cc, ca) += two_nu * rho * pwp(a, c);
-        n(cc, cc2) += two_nu * two_nu * pwp(a, c);  // (c, c)
-      }
-    }
+    const Vec3 wr = w.lazyProduct(d.rhs.segment<3>(3 * i));
+    const int j = sensor_axis(i);
+    const double rho = d.rho[ui];
+    const double nu = d.nu[ui];
+    if (j == 0) accumulate_sensor<0>(w, wr, rho, nu, n, b);
+    else if (j == 1) accumulate_sensor<1>(w, wr, rho, nu, n, b);
+    else accumulate_sensor<2>(w, wr, rho, nu, n, b);
   }
 }
 
@@ -189,21 +291,33 @@ Vec9 v_of(const Vec3& w) noexcept {
   v << -(q * q + r * r), -(p * p + r * r), -(p * p + q * q), p * q, p * r, q * r, p, q, r;
   return v;
 }
-Mat93 v_jacobian(const Vec3& w) noexcept {
+/// G = dv/dw, for v = (-(q^2 + r^2), -(p^2 + r^2), -(p^2 + q^2), pq, pr, qr, p, q, r):
+///   G = [ 0 -2q -2r; -2p 0 -2r; -2p -2q 0; q p 0; r 0 p; 0 r q; 1 0 0; 0 1 0; 0 0 1 ].
+/// M G from G's sparsity (5 non-zeros a column): 135 multiply-adds on whole columns instead of
+/// 243 scattered ones.
+Mat93 times_jacobian(const Mat9& m, const Vec3& w) noexcept {
   const double p = w.x(), q = w.y(), r = w.z();
-  Mat93 g;
-  g << 0, -2 * q, -2 * r,  //
-      -2 * p, 0, -2 * r,   //
-      -2 * p, -2 * q, 0,   //
-      q, p, 0,             //
-      r, 0, p,             //
-      0, r, q,             //
-      1, 0, 0, 0, 1, 0, 0, 0, 1;
-  return g;
+  Mat93 out;
+  out.col(0) = -2.0 * p * (m.col(1) + m.col(2)) + q * m.col(3) + r * m.col(4) + m.col(6);
+  out.col(1) = -2.0 * q * (m.col(0) + m.col(2)) + p * m.col(3) + r * m.col(5) + m.col(7);
+  out.col(2) = -2.0 * r * (m.col(0) + m.col(1)) + p * m.col(4) + q * m.col(5) + m.col(8);
+  return out;
+}
+/// G^T x for a 9-vector or the columns of a 9x3 matrix x.
+template <typename X>
+Eigen::Matrix<double, 3, X::ColsAtCompileTime> jacobian_transpose_times(const X& x,
+                                                                        const Vec3& w) noexcept {
+  const double p = w.x(), q = w.y(), r = w.z();
+  Eigen::Matrix<double, 3, X::ColsAtCompileTime> out;
+  out.row(0) = -2.0 * p * (x.row(1) + x.row(2)) + q * x.row(3) + r * x.row(4) + x.row(6);
+  out.row(1) = -2.0 * q * (x.row(0) + x.row(2)) + p * x.row(3) + r * x.row(5) + x.row(7);
+  out.row(2) = -2.0 * r * (x.row(0) + x.row(1)) + p * x.row(4) + q * x.row(5) + x.row(8);
+  return out;
 }
 
 struct Reduced {
-  Mat15 n;    // full information of x
+  Mat15 n;    // information of x, upper triangle only
+  Mat3 aa_inv;  // (N_uu^-1)_(alpha alpha): alpha's covariance at fixed v
   Mat69 x_uv; // N_uu^-1 N_uv
   Eigen::Matrix<double, 6, 1> x_u;  // N_uu^-1 b_u
   Mat9 s;     // Schur complement on v = (s, c)
@@ -211,45 +325,73 @@ struct Reduced {
   bool ok{false};
 };
 
-void reduce(const Design& d, const SensorKinematics& k, const Weights& wt, Reduced& red) noexcept {
+void reduce(const Design& d, const Weights& wt, Reduced& red) noexcept {
   Vec15 b;
-  accumulate(d, k, wt, red.n, b);
+  accumulate(d, wt, red.n, b);
   // The Coriolis part is unobservable where fewer than two vibrators move (cos ~ 0): a weak
   // prior c ~ 0 keeps the algebra defined; q(w) then carries no sign information, as it must.
   red.n.diagonal().tail<3>().array() += 1e-12 * red.n.diagonal().maxCoeff();
   // Eliminate u = (f0, alpha) in two 3x3 steps with closed-form inverses (no blocked solvers
   // on this path): first f0 from (alpha, v), then alpha from v.
-  const Mat3 ff_inv = red.n.topLeftCorner<3, 3>().inverse();
+  const Mat3 ff_inv = sym_inverse(red.n.topLeftCorner<3, 3>());
   const Eigen::Matrix<double, 3, 12> xf = ff_inv.lazyProduct(red.n.block<3, 12>(0, 3));
-  Eigen::Matrix<double, 12, 12> n1 = red.n.bottomRightCorner<12, 12>();
-  n1.noalias() -= red.n.block<3, 12>(0, 3).transpose().lazyProduct(xf);
-  const Eigen::Matrix<double, 3, 1> bf = ff_inv * b.head<3>();
+  // n1 = N_rest - N_f,rest^T xf is symmetric: only its upper triangle is formed and read.
+  Eigen::Matrix<double, 12, 12> n1;
+  for (int c = 0; c < 12; ++c) {
+    for (int r = 0; r <= c; ++r) {
+      n1(r, c) = red.n(3 + r, 3 + c) - red.n.block<3, 1>(0, 3 + r).dot(xf.col(c));
+    }
+  }
+  const Eigen::Matrix<double, 3, 1> bf = ff_inv.lazyProduct(b.head<3>());
   Eigen::Matrix<double, 12, 1> b1 = b.tail<12>();
-  b1.noalias() -= red.n.block<3, 12>(0, 3).transpose() * bf;
-  const Mat3 aa_inv = n1.topLeftCorner<3, 3>().inverse();
+  b1.noalias() -= red.n.block<3, 12>(0, 3).transpose().lazyProduct(bf);
+  red.aa_inv = sym_inverse(n1.topLeftCorner<3, 3>());
+  const Mat3& aa_inv = red.aa_inv;
   if (!ff_inv.allFinite() || !aa_inv.allFinite()) {
     red.ok = false;
     return;
   }
   const Eigen::Matrix<double, 3, 9> xa = aa_inv.lazyProduct(n1.topRightCorner<3, 9>());
-  const Vec3 ba = aa_inv * b1.head<3>();
-  red.s = n1.bottomRightCorner<9, 9>();
-  red.s.noalias() -= n1.topRightCorner<3, 9>().transpose().lazyProduct(xa);
+  const Vec3 ba = aa_inv.lazyProduct(b1.head<3>());
+  // S likewise symmetric. Non-finite entries need no check here: they make the Gauss-Newton
+  // Hessian fail its LDLT test (singular -> no rate), and the result is checked again.
+  for (int c = 0; c < 9; ++c) {
+    for (int r = 0; r <= c; ++r) {
+      red.s(r, c) = n1(3 + r, 3 + c) - n1.block<3, 1>(0, 3 + r).dot(xa.col(c));
+    }
+  }
+  red.s.triangularView<Eigen::StrictlyLower>() = red.s.transpose();
   red.b = b1.tail<9>();
-  red.b.noalias() -= n1.topRightCorner<3, 9>().transpose() * ba;
+  red.b.noalias() -= n1.topRightCorner<3, 9>().transpose().lazyProduct(ba);
   // Back-substitution maps for the profiled u(v) = x_u - x_uv v:
   //   alpha = ba - xa v,  f0 = bf - xf (alpha, v).
   red.x_uv.bottomRows<3>() = xa;
   red.x_u.tail<3>() = ba;
   red.x_uv.topRows<3>() = xf.rightCols<9>() - xf.leftCols<3>().lazyProduct(xa);
-  red.x_u.head<3>() = bf - xf.leftCols<3>() * ba;
-  red.ok = red.s.allFinite() && red.b.allFinite();
+  red.x_u.head<3>() = bf - xf.leftCols<3>().lazyProduct(ba);
+  red.ok = true;
 }
 
 /// q(w) up to a constant.
 double reduced_cost(const Reduced& red, const Vec3& w) noexcept {
   const Vec9 v = v_of(w);
-  return v.dot(red.s * v) - 2.0 * v.dot(red.b);
+  return v.dot(red.s.lazyProduct(v)) - 2.0 * v.dot(red.b);
+}
+
+/// q(w) and q(-w) together: v(-w) = (s(w), -c), so only the terms linear in c change sign.
+struct CostPair {
+  double plus{0.0};   // q(w)
+  double minus{0.0};  // q(-w)
+};
+CostPair reduced_cost_pair(const Reduced& red, const Vec3& w) noexcept {
+  const Vec9 v = v_of(w);
+  const auto sv = v.head<6>();
+  const auto cv = v.tail<3>();
+  const double ss = sv.dot(red.s.topLeftCorner<6, 6>().lazyProduct(sv)) - 2.0 * sv.dot(red.b.head<6>());
+  const double cc = cv.dot(red.s.bottomRightCorner<3, 3>().lazyProduct(cv));
+  const double odd =
+      2.0 * sv.dot(red.s.topRightCorner<6, 3>().lazyProduct(cv)) - 2.0 * cv.dot(red.b.tail<3>());
+  return {ss + cc + odd, ss + cc - odd};
 }
 
 struct WSolution {
@@ -262,20 +404,18 @@ struct WSolution {
 WSolution solve_rate(const Reduced& red, const Vec3& w0, int max_iterations) noexcept {
   WSolution sol{w0};
   for (int it = 0; it < max_iterations; ++it) {
-    const Mat93 g = v_jacobian(sol.w);
-    const Mat93 sg = red.s.lazyProduct(g);
-    const Mat3 h = g.transpose().lazyProduct(sg);
-    const Vec3 grad = sg.transpose() * v_of(sol.w) - g.transpose() * red.b;
-    const Eigen::LDLT<Mat3> ldlt(h);
-    const auto dd = ldlt.vectorD();
+    const Mat93 sg = times_jacobian(red.s, sol.w);
+    const Mat3 h = jacobian_transpose_times(sg, sol.w);
+    const Vec3 grad = sg.transpose().lazyProduct(v_of(sol.w)) - jacobian_transpose_times(red.b, sol.w);
+    const Ldlt3 ldlt(h);
     sol.iterations = it + 1;
-    if (ldlt.info() != Eigen::Success || !(dd.minCoeff() > 1e-14 * dd.cwiseAbs().maxCoeff())) {
+    if (!ldlt.ok()) {
       sol.singular = true;
       return sol;
     }
     const Vec3 step = -ldlt.solve(grad);
     sol.w += step;
-    if (step.dot(h * step) < 1e-12 * (1.0 + std::abs(sol.w.dot(h * sol.w)))) {
+    if (step.dot(h.lazyProduct(step)) < 1e-12 * (1.0 + std::abs(sol.w.dot(h.lazyProduct(sol.w))))) {
       sol.converged = true;
       return sol;
     }
@@ -320,7 +460,7 @@ Vec3 starting_rate(const Reduced& red, const SensorKinematics& k, const Channels
 Vec15 full_state(const Reduced& red, const Vec3& w) noexcept {
   Vec15 x;
   const Vec9 v = v_of(w);
-  x.head<6>() = red.x_u - red.x_uv * v;  // the profiled f0, alpha
+  x.head<6>() = red.x_u - red.x_uv.lazyProduct(v);  // the profiled f0, alpha
   x.tail<9>() = v;
   return x;
 }
@@ -328,22 +468,39 @@ Vec15 full_state(const Reduced& red, const Vec3& w) noexcept {
 void set_weights_at(Weights& wt, const Design& d, const Vec15& x, const SensorUncertainty& u,
                     const SensorKinematics& k) noexcept {
   for (int i = 0; i < kSensors; ++i) {
-    Vec3 f;
-    for (int kk = 0; kk < 3; ++kk) f[kk] = row_dot(d.rows[static_cast<std::size_t>(3 * i + kk)], x);
-    f += k.a_rel[static_cast<std::size_t>(i)];
-    wt.w[static_cast<std::size_t>(i)] = u.covariance(f).inverse();
+    const Vec3 f = predict(d, i, x) + k.a_rel[static_cast<std::size_t>(i)];
+    wt.w[static_cast<std::size_t>(i)] = weight_at(u, f);
   }
 }
 
 double chi_square(const Design& d, const Weights& wt, const Vec15& x) noexcept {
   double chi2 = 0.0;
   for (int i = 0; i < kSensors; ++i) {
-    Vec3 r;
-    for (int kk = 0; kk < 3; ++kk)
-      r[kk] = d.rhs[3 * i + kk] - row_dot(d.rows[static_cast<std::size_t>(3 * i + kk)], x);
-    chi2 += r.dot(wt.w[static_cast<std::size_t>(i)] * r);
+    const Vec3 r = d.rhs.segment<3>(3 * i) - predict(d, i, x);
+    chi2 += r.dot(wt.w[static_cast<std::size_t>(i)].lazyProduct(r));
   }
   return chi2;
+}
+
+/// (w, alpha) covariance at the solution from the reduced problem. Marginalising f0 and alpha
+/// from the information J^T N J (J = diag(I6, G), G = dv/dw) leaves G^T S G for w, so
+///   cov_ww = (G^T S G)^-1,
+/// and the profiled alpha = ba - xa v(w) gives
+///   cov_aw = -xa G cov_ww,  cov_aa = aa_inv + xa G cov_ww G^T xa^T,
+/// algebraically identical to inverting the 9x9 information (rate_covariance below, which the
+/// Cramer-Rao bound uses), at a fraction of the cost.
+Mat6 reduced_covariance(const Reduced& red, const Vec3& w) noexcept {
+  const Mat3 h = jacobian_transpose_times(times_jacobian(red.s, w), w);
+  const Mat3 cov_ww = sym_inverse(h);
+  const Eigen::Matrix<double, 9, 3> xa_t = red.x_uv.bottomRows<3>().transpose();
+  const Mat3 xg = jacobian_transpose_times(xa_t, w).transpose();
+  const Mat3 cov_aw = -xg * cov_ww;
+  Mat6 out;
+  out.topLeftCorner<3, 3>() = cov_ww;
+  out.topRightCorner<3, 3>() = cov_aw.transpose();
+  out.bottomLeftCorner<3, 3>() = cov_aw;
+  out.bottomRightCorner<3, 3>() = red.aa_inv - cov_aw * xg.transpose();
+  return out;
 }
 
 /// (w, alpha) covariance from a 9x9 information of (f0, alpha, w): f0 is marginalised by its
@@ -393,7 +550,7 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
     weights_from_model = true;
   } else if (error_aware) {
     for (std::size_t i = 0; i < kSensors; ++i)
-      wt.w[i] = o.sensor.covariance(sensor_of(s.y, static_cast<int>(i))).inverse();
+      wt.w[i] = weight_at(o.sensor, sensor_of(s.y, static_cast<int>(i)));
   } else {
     wt.w.fill(Mat3::Identity() / o.sensor.white_variance());
   }
@@ -401,17 +558,24 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
   Reduced red;
   WSolution sol;
   const int passes = error_aware && !weights_from_model ? 1 + std::max(0, o.gls_reweights) : 1;
-  Vec3 w_start = Vec3::Zero();
+  CostPair cost;
   for (int pass = 0; pass < passes; ++pass) {
     if (pass > 0) set_weights_at(wt, d, full_state(red, sol.w), o.sensor, k);
-    reduce(d, k, wt, red);
+    reduce(d, wt, red);
     if (!red.ok) return detail::invalid_estimate(s.t, kFlagIllConditioned | kFlagNoRate);
-    w_start = pass == 0 ? starting_rate(red, k, s.y) : sol.w;
+    // Start from the previous pass, or from the recent fit that gave the weights (one or two
+    // Gauss-Newton steps away), or from the direct solution of the linear stage.
+    const Vec3 w_start = pass > 0 ? sol.w : starting_rate(red, k, s.y);
     sol = solve_rate(red, w_start, o.max_iterations);
+    cost = reduced_cost_pair(red, sol.w);
     // Gauss-Newton may settle in the mirrored basin when the start was signed wrongly.
-    if (reduced_cost(red, -sol.w) < reduced_cost(red, sol.w)) {
+    if (cost.minus < cost.plus) {
       const WSolution alt = solve_rate(red, -sol.w, o.max_iterations);
-      if (reduced_cost(red, alt.w) < reduced_cost(red, sol.w)) sol = alt;
+      const CostPair alt_cost = reduced_cost_pair(red, alt.w);
+      if (alt_cost.plus < cost.plus) {
+        sol = alt;
+        cost = alt_cost;
+      }
     }
   }
 
@@ -431,19 +595,11 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
   if (!sol.converged) flags |= kFlagNotConverged;
   if (e.chi2 > o.poor_fit_ratio * e.dof) flags |= kFlagPoorFit;
 
-  // Information of theta = (f0, alpha, w): x = (f0, alpha, v(w)) so J = diag(I6, dv/dw).
-  const Mat93 gv = v_jacobian(sol.w);
-  Mat9 info;
-  info.topLeftCorner<6, 6>() = red.n.topLeftCorner<6, 6>();
-  info.topRightCorner<6, 3>() = red.n.topRightCorner<6, 9>().lazyProduct(gv);
-  info.bottomLeftCorner<3, 6>() = info.topRightCorner<6, 3>().transpose();
-  info.bottomRightCorner<3, 3>() =
-      gv.transpose().lazyProduct(red.n.bottomRightCorner<9, 9>().lazyProduct(gv));
-  e.cov = rate_covariance(info);
+  e.cov = reduced_covariance(red, sol.w);
   if (!e.cov.allFinite() || !e.w.allFinite() || !e.alpha.allFinite()) {
     return detail::invalid_estimate(s.t, flags | kFlagIllConditioned | kFlagNoRate);
   }
-  const double llr = 0.5 * (reduced_cost(red, -sol.w) - reduced_cost(red, sol.w));
+  const double llr = 0.5 * (cost.minus - cost.plus);
   if (!(llr >= o.sign_llr_threshold) && e.w.squaredNorm() > e.cov.topLeftCorner<3, 3>().trace()) {
     // The data cannot tell w from -w well enough (cos ~ 0 on the vibrators that matter, or a
     // Coriolis signal small against the expected cross-axis leak). The magnitude is still
