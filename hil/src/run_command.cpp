@@ -573,8 +573,8 @@ int run_run(const RunOptions& o) {
           seen = capture.frames();
           quiet_since = now;
         }
-        if (std::chrono::duration<double>(now - quiet_since).count() > 1.0 * slow) break;
-        if (std::chrono::duration<double>(now - w0).count() > 10.0 * slow) break;
+        if (std::chrono::duration<double>(now - quiet_since).count() > 0.5 * slow) break;
+        if (std::chrono::duration<double>(now - w0).count() > 5.0 * slow) break;
         std::this_thread::sleep_for(std::chrono::milliseconds(10));
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(20 * slow)));

@@ -6,7 +6,10 @@ on every run. The decoded rows carry the sensor time of each sample instant inst
 Tolerances (docs/hil.md, "Golden HIL test"):
   t                   exact to 1 ns (microsecond stamps from the sample frames)
   quality, clusters   exact, except on at most --max-cluster-diff of the rows (a live daemon may
-                      fuse an instant whose frame came late with one cluster fewer)
+                      fuse an instant whose frame came late with one cluster fewer). The two
+                      rows after such a row are not compared either: streaming GLS weights each
+                      sample with the previous fused fit, so a degraded instant perturbs the next
+                      fits (seen: 4 % on the next row, 3e-5 on the one after, then < 1e-6).
   values and sigmas   |a - b| <= 1e-5 * max(1, |b|): the rate-state frame carries float32,
                       whose step is 6e-8 relative; 1e-5 leaves room for a different summation
                       order in fusion, and is 1e4 times below the estimates' own sigma.
@@ -45,6 +48,7 @@ def main():
         sys.exit(f"{got_path}: {len(got)} estimates, {exp_path}: {len(exp)}")
     bad = 0
     cluster_diff = 0
+    exempt = 0
     worst = 0.0
     for (gn, g), (en, e) in zip(got, exp):
         where = f"{got_path}:{gn} vs {exp_path}:{en}"
@@ -52,6 +56,10 @@ def main():
             sys.exit(f"{where}: t {g['t']} vs {e['t']}")
         if g.get("quality") != e.get("quality") or g.get("clusters") != e.get("clusters"):
             cluster_diff += 1
+            exempt = 2
+            continue
+        if exempt:
+            exempt -= 1
             continue
         for k in eh:
             if k in ("t", "quality", "clusters", "flags"):
