@@ -6,10 +6,10 @@ on every run. The decoded rows carry the sensor time of each sample instant inst
 Tolerances (docs/hil.md, "Golden HIL test"):
   t                   exact to 1 ns (microsecond stamps from the sample frames)
   quality, clusters   exact, except on at most --max-cluster-diff of the rows (a live daemon may
-                      fuse an instant whose frame came late with one cluster fewer). The two
+                      fuse an instant whose frame came late with one cluster fewer). The four
                       rows after such a row are not compared either: streaming GLS weights each
                       sample with the previous fused fit, so a degraded instant perturbs the next
-                      fits (seen: 4 % on the next row, 3e-5 on the one after, then < 1e-6).
+                      fits (seen: 4e-2, 2e-3, 1e-5, 5e-7 relative, then bit-identical).
   values and sigmas   |a - b| <= 1e-5 * max(1, |b|): the rate-state frame carries float32,
                       whose step is 6e-8 relative; 1e-5 leaves room for a different summation
                       order in fusion, and is 1e4 times below the estimates' own sigma.
@@ -56,7 +56,7 @@ def main():
             sys.exit(f"{where}: t {g['t']} vs {e['t']}")
         if g.get("quality") != e.get("quality") or g.get("clusters") != e.get("clusters"):
             cluster_diff += 1
-            exempt = 2
+            exempt = 4
             continue
         if exempt:
             exempt -= 1
