@@ -169,6 +169,7 @@ Recording read_recording_text(const std::string& text, const std::string& name,
   std::vector<std::int64_t> clock_offsets;  // line time - sensor time, us (every 64th sample)
   std::set<std::uint16_t> others;
   std::uint64_t bad_line_reported = 0;
+  std::uint64_t first_rejected_line = 0;
   can::Sample sample;
   while (true) {
     const auto st = reader.next(record, error);
@@ -213,6 +214,7 @@ Recording read_recording_text(const std::string& text, const std::string& name,
       stored.push_back({sample.t, *seg, sample.y, sample.phase_rad});
     } else if (res.disposition == can::Disposition::kRejected) {
       ++rep.rejected;
+      if (first_rejected_line == 0) first_rejected_line = reader.line();
       // Find the segment from the frame's own time stamp (raw 32-bit clock) when it decodes.
       can::SamplePayload p;
       if (f.fd && f.len == can::kPayloadSize &&
@@ -346,6 +348,22 @@ Recording read_recording_text(const std::string& text, const std::string& name,
   }
   if (!errors.empty())
     data_error(fmt::format("{}: the recording does not support a calibration:{}", name, errors));
+  if (rep.rejected > 0) {
+    std::string kinds;
+    const can::RejectCounters& rc = intake.counters().rejected;
+    for (std::size_t k = 1; k < can::kRejectKinds; ++k)
+      if (rc.counts[k] > 0)
+        kinds += fmt::format("{}{} {}", kinds.empty() ? "" : ", ", rc.counts[k],
+                             can::reject_name(static_cast<can::Reject>(k)));
+    const double frac = static_cast<double>(rep.rejected) / static_cast<double>(rep.frames_of_cluster);
+    const std::string msg = fmt::format("{}: {} of {} frames of cluster {} rejected by the intake "
+                                        "({}; first at {}:{})", name, rep.rejected,
+                                        rep.frames_of_cluster, plan.cluster_id, kinds, name,
+                                        first_rejected_line);
+    if (frac > options.max_rejected_fraction) data_error(msg + ": too many to calibrate from");
+    rep.warnings.push_back(msg + "; the rest is used");
+  }
+
   return rec;
 }
 

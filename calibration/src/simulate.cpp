@@ -82,19 +82,25 @@ void simulate_table(const TestPlan& plan, const TableTruth& truth, const TableSi
     const double gap = ps.start_s - prev_end;
     sim::SpinTableConfig cfg;
     cfg.profile.clear();
-    if (gap > 0.0) cfg.profile.push_back({gap, rate});
-    cfg.profile.push_back({ps.end_s - ps.start_s, rate});
+    // The ramp ends a little before the segment starts (the table settles), so no sample of
+    // the segment sees the ramp's angular acceleration.
+    const double settle = std::min(0.05, 0.25 * gap);
+    if (gap > 0.0) cfg.profile.push_back({gap - settle, rate});
+    cfg.profile.push_back({ps.end_s - ps.start_s + settle, rate});
     cfg.initial_rate_radps = gap > 0.0 ? prev_rate : rate;
     const double theta_start =
         ps.is_static() ? ps.angle_rad.value_or(0.0) : 2.0 * kPi * angles.uniform();
-    cfg.initial_angle_rad = theta_start - 0.5 * (cfg.initial_rate_radps + rate) * std::max(gap, 0.0);
+    cfg.initial_angle_rad = theta_start - 0.5 * (cfg.initial_rate_radps + rate) * std::max(gap - settle, 0.0) -
+                            rate * settle;
     cfg.axis_tilt_rad = ps.tilt_rad;
     cfg.table_from_body = truth.mount_rotation[ps.mount];
     cfg.offset_m = truth.mount_offset_m[ps.mount];
     cfg.gravity_mps2 = plan.local_g_mps2;
     const sim::SpinTableTrajectory traj(cfg);
     for (;; ++k) {
-      const double t = static_cast<double>(k) / o.rate_hz;
+      // The recording's time base: the frames carry microseconds, so the simulation samples at
+      // exactly those instants (and the segment membership agrees with the reader's).
+      const double t = static_cast<double>(std::llround(static_cast<double>(k) * 1e6 / o.rate_hz)) * 1e-6;
       if (t > ps.end_s) break;
       const double tau = t - prev_end;
       const sim::BodyState body = traj.state(tau);

@@ -1,1 +1,344 @@
+// The plan file, the recording reader (bad input), the encoder frame, SHA-256 and the
+// calibration file loader (docs/calibration.md).
+#include "gyroless/calibration/calibration.hpp"
+#include "gyroless/calibration/calibration_file.hpp"
+#include "gyroless/calibration/plan.hpp"
+#include "gyroless/calibration/recording.hpp"
+#include "gyroless/calibration/sha256.hpp"
+#include "gyroless/calibration/simulate.hpp"
+#include "gyroless/can/candump.hpp"
+
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <sstream>
+#include <string>
+
+namespace gyroless::calibration {
+namespace {
+
+const sim::ErrorModel kPaper = sim::ErrorModel::with(
+    sim::ErrorSwitches::paper().with(sim::ErrorSource::kBias));
+
+std::string good_plan_text(double segment_s = 0.5, std::uint16_t id = 1) {
+  StandardPlanOptions o;
+  o.segment_s = segment_s;
+  o.cluster_id = id;
+  return format_plan(standard_plan(o));
+}
+
+/// The message of the CalibrationError `f` throws (and its kind).
+template <typename F>
+std::string error_of(F&& f, CalibrationError::Kind* kind = nullptr) {
+  try {
+    f();
+  } catch (const CalibrationError& e) {
+    if (kind) *kind = e.kind();
+    return e.what();
+  }
+  return "<no error>";
+}
+
+std::string replace(std::string s, const std::string& from, const std::string& to) {
+  const auto p = s.find(from);
+  EXPECT_NE(p, std::string::npos) << from;
+  if (p != std::string::npos) s.replace(p, from.size(), to);
+  return s;
+}
+
+int line_of(const std::string& text, const std::string& needle) {
+  const auto p = text.find(needle);
+  int line = 1;
+  for (std::size_t i = 0; i < p && i < text.size(); ++i) line += text[i] == '\n';
+  return line;
+}
+
+// ---- plan ---------------------------------------------------------------------------------
+
+TEST(Plan, RoundTripsAndConvertsUnitsAtTheEdge) {
+  const std::string text = good_plan_text();
+  const TestPlan p = parse_plan_text(text, "plan.toml");
+  EXPECT_EQ(p.mounts.size(), 3u);
+  EXPECT_EQ(p.segments.size(), 24u);
+  EXPECT_NEAR(p.segments[0].tilt_rad, kPi / 2.0, 1e-12);
+  EXPECT_EQ(p.segments[0].line, line_of(text, "[[segment]]"));
+  const std::string deg = "format_version = 1\ncluster_id = 3\n[[mount]]\nname = \"a\"\n"
+                          "axis = \"-y\"\n[[segment]]\nmount = \"a\"\nstart_s = 1\nend_s = 2\n"
+                          "tilt_deg = 45\nrate_deg_s = 180\n";
+  const TestPlan q = parse_plan_text(deg, "deg.toml");
+  EXPECT_EQ(q.cluster_id, 3);
+  EXPECT_NEAR(q.segments[0].rate_radps, kPi, 1e-12);
+  EXPECT_NEAR(q.segments[0].tilt_rad, kPi / 4.0, 1e-12);
+  EXPECT_TRUE((q.mounts[0].table_from_cluster * -Vec3::UnitY()).isApprox(Vec3::UnitZ()));
+  for (const char* a : {"+x", "-x", "+y", "-y", "+z", "-z"}) {
+    const Mat3 r = *axis_mount_rotation(a);
+    const Vec3 e = (a[0] == '+' ? 1.0 : -1.0) * Vec3::Unit(a[1] - 'x');
+    EXPECT_TRUE((r * e).isApprox(Vec3::UnitZ())) << a;
+  }
+}
+
+TEST(Plan, ErrorsNameFileAndLine) {
+  const std::string text = good_plan_text();
+  struct Case {
+    std::string text;
+    std::string needle;  // the line that must be named
+    std::string why;
+  };
+  const int seg = line_of(text, "[[segment]]");
+  const std::vector<Case> cases = {
+      {replace(text, "mount = \"axis+x\"\nstart_s", "mount = \"nope\"\nstart_s"),
+       "mount = \"nope\"", "which no [[mount]] defines"},
+      {replace(text, "rate_rad_s = 0\n", "rate_rad_s = 0\nrate_deg_s = 0\n"), "[[segment]]",
+       "exactly one of"},
+      {replace(text, "rate_rad_s = 0\n", ""), "[[segment]]", "exactly one of"},
+      {replace(text, "tilt_deg = 90\n", "tilt_deg = 90\nspeed = 3\n"), "speed = 3",
+       "unknown key"},
+      {replace(text, "format_version = 1", "format_version = 2"), "format_version",
+       "outside 1 .. 1"},
+      {replace(text, "axis = \"+x\"", "axis = \"x\""), "axis = \"x\"", "is not one of"},
+      {replace(text, "end_s = 0.7", "end_s = 1.0"), "", "overlaps"},
+      {replace(text, "local_g_mps2 = 9.80665", "local_g_mps2 = 1"), "local_g_mps2",
+       "not a local gravity"},
+      {text + "[[mount]]\nname = \"spare\"\naxis = \"-z\"\n", "name = \"spare\"", "used by no segment"},
+      {replace(text, "cluster_id = 1", "cluster_id = [1"), "", ""},  // TOML syntax
+  };
+  (void)seg;
+  for (const Case& c : cases) {
+    CalibrationError::Kind kind{};
+    const std::string w = error_of([&] { parse_plan_text(c.text, "plan.toml"); }, &kind);
+    EXPECT_EQ(kind, CalibrationError::Kind::kPlan) << w;
+    EXPECT_NE(w.find(c.why), std::string::npos) << w;
+    if (!c.needle.empty() && c.needle != "[[segment]]") {
+      int line = line_of(c.text, c.needle);
+      if (c.needle == "name = \"spare\"") line -= 1;  // the [[mount]] header
+      EXPECT_EQ(w.rfind("plan.toml:" + std::to_string(line) + ":", 0), 0u) << w;
+    } else {
+      EXPECT_EQ(w.rfind("plan.toml:", 0), 0u) << w;
+    }
+  }
+  CalibrationError::Kind kind{};
+  const std::string missing = error_of([] { parse_plan("/nonexistent/plan.toml"); }, &kind);
+  EXPECT_EQ(kind, CalibrationError::Kind::kInput);
+  EXPECT_NE(missing.find("/nonexistent/plan.toml"), std::string::npos);
+}
+
+// ---- small pieces -------------------------------------------------------------------------
+
+TEST(Sha256, KnownVectors) {
+  EXPECT_EQ(sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  EXPECT_EQ(sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),
+            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+}
+
+TEST(EncoderFrame, RoundTripAndRejections) {
+  EncoderReading r;
+  r.counter = 513;
+  r.angle_valid = true;
+  r.rate_valid = true;
+  r.angle_rad = 4.0;
+  r.rate_radps = -12.345678;
+  const can::Frame f = make_encoder_frame(7, r);
+  EXPECT_EQ(f.id, 0x03400007u);
+  ASSERT_TRUE(can::is_well_formed(f));
+  std::string why;
+  const auto d = decode_encoder_frame(f, 7, &why);
+  ASSERT_TRUE(d) << why;
+  EXPECT_EQ(d->counter, 513);
+  EXPECT_NEAR(d->angle_rad, 4.0, 2.0 * kPi / 4294967296.0);
+  EXPECT_NEAR(d->rate_radps, -12.345678, 1e-6);
+  EXPECT_FALSE(decode_encoder_frame(f, 8, &why));  // another table: not ours, no reason
+  EXPECT_TRUE(why.empty());
+  can::Frame bad = f;
+  bad.data[0] = 2;
+  EXPECT_FALSE(decode_encoder_frame(bad, 7, &why));
+  EXPECT_NE(why.find("version"), std::string::npos);
+  bad = f;
+  bad.data[1] |= 0x80;
+  why.clear();
+  EXPECT_FALSE(decode_encoder_frame(bad, 7, &why));
+  EXPECT_NE(why.find("reserved"), std::string::npos);
+}
+
+// ---- recordings: bad input ----------------------------------------------------------------
+
+struct Sim {
+  TestPlan plan;
+  TableTruth truth;
+  std::string log;
+};
+
+Sim simulate(double segment_s = 0.5, std::uint16_t id = 1, TableSimOptions so = {}) {
+  Sim s;
+  s.plan = parse_plan_text(good_plan_text(segment_s, id), "plan.toml");
+  s.truth = draw_table_truth(s.plan, kPaper, 2, 0);
+  s.log = simulate_recording(s.plan, s.truth, so);
+  return s;
+}
+
+TEST(Recording, WrongClusterIsAnErrorThatNamesBoth) {
+  const Sim s = simulate();
+  const TestPlan other = parse_plan_text(good_plan_text(0.5, 9), "plan9.toml");
+  CalibrationError::Kind kind{};
+  const std::string w = error_of([&] { read_recording_text(s.log, "table.log", other); }, &kind);
+  EXPECT_EQ(kind, CalibrationError::Kind::kData);
+  EXPECT_NE(w.find("no sample frames of cluster 9"), std::string::npos) << w;
+  EXPECT_NE(w.find("cluster(s) 1"), std::string::npos) << w;
+  const std::string e = error_of([&] { read_recording_text("", "empty.log", s.plan); });
+  EXPECT_NE(e.find("empty.log: no sample frames at all"), std::string::npos) << e;
+}
+
+TEST(Recording, SaturatedSegmentsAreNamedWithTheirPlanLine) {
+  // A +-25 g ADC cannot hold the vibrators' Coriolis term at 25 rad/s (~80 g).
+  std::string text = replace(good_plan_text(), "sensitivity_v_per_g = 0.0125", "sensitivity_v_per_g = 0.2");
+  const TestPlan plan = parse_plan_text(text, "plan.toml");
+  const TableTruth truth = draw_table_truth(plan, kPaper, 2, 0);
+  const std::string log = simulate_recording(plan, truth, TableSimOptions{});
+  const std::string w = error_of([&] { read_recording_text(log, "table.log", plan); });
+  EXPECT_NE(w.find("saturated"), std::string::npos) << w;
+  // The first 25 rad/s segment of the first mount is the 7th segment.
+  EXPECT_NE(w.find(plan.describe_segment(6)), std::string::npos) << w;
+  EXPECT_EQ(w.find(plan.describe_segment(0) + ":"), std::string::npos) << w;  // static ones fine
+  EXPECT_NE(w.find("table.log:"), std::string::npos) << w;  // the first saturated line
+}
+
+TEST(Recording, SegmentWithoutDataIsAnError) {
+  const Sim s = simulate();
+  const std::string text = good_plan_text() +
+                           "[[segment]]\nmount = \"axis+z\"\nstart_s = 500\nend_s = 501\n"
+                           "tilt_deg = 90\nrate_rad_s = 0\n";
+  const TestPlan plan = parse_plan_text(text, "plan.toml");
+  const std::string w = error_of([&] { read_recording_text(s.log, "table.log", plan); });
+  EXPECT_NE(w.find(plan.describe_segment(24) + ": only 0 samples"), std::string::npos) << w;
+}
+
+TEST(Recording, CorruptFramesAreCountedAndWarnedNotFitted) {
+  Sim s = simulate();
+  // Flip a data byte of 5 frames (the CRC catches them) and add a garbage line.
+  std::size_t pos = 0;
+  int flipped = 0;
+  for (int k = 0; k < 4000 && flipped < 5; ++k) {
+    pos = s.log.find('\n', pos + 1);
+    if (k % 700 == 699) {
+      const std::size_t hash = s.log.rfind("##1", pos);
+      char& c = s.log[hash + 40];
+      c = c == '0' ? '1' : '0';
+      ++flipped;
+    }
+  }
+  s.log += "this is not a candump line\n";
+  const Recording rec = read_recording_text(s.log, "table.log", s.plan);
+  EXPECT_EQ(rec.report.rejected, 5u);
+  EXPECT_EQ(rec.report.bad_lines, 1u);
+  bool warned = false;
+  for (const std::string& w : rec.report.warnings) warned = warned || w.find("rejected") != std::string::npos;
+  EXPECT_TRUE(warned);
+  const CalibrationResult r = calibrate(s.plan, rec.segments);
+  EXPECT_EQ(r.termination, "CONVERGENCE");
+}
+
+TEST(Recording, EncoderRateWinsOverThePlan) {
+  TableSimOptions so;
+  so.encoder = true;
+  so.rate_error = 0.02;  // the table really turns 2 % faster than the plan says
+  const Sim s = simulate(1.0, 1, so);
+  const Recording rec = read_recording_text(s.log, "table.log", s.plan);
+  EXPECT_GT(rec.report.encoder_frames, 0u);
+  std::size_t from_encoder = 0;
+  for (std::size_t k = 0; k < s.plan.segments.size(); ++k) {
+    const SegmentReport& sr = rec.report.segments[k];
+    if (s.plan.segments[k].is_static()) continue;
+    EXPECT_EQ(sr.rate_source, "encoder");
+    EXPECT_NEAR(sr.rate_radps, 1.02 * s.plan.segments[k].rate_radps, 1e-5);
+    ++from_encoder;
+  }
+  EXPECT_EQ(from_encoder, 12u);
+  bool warned = false;
+  for (const std::string& w : rec.report.warnings) warned = warned || w.find("using the encoder") != std::string::npos;
+  EXPECT_TRUE(warned);
+  const CalibrationResult r = calibrate(s.plan, rec.segments);
+  EXPECT_NEAR(r.chi2_per_dof(), 1.0, 5.0 * std::sqrt(2.0 / r.dof));
+  // Without the encoder frames the wrong plan rates do not fit: the fit says so.
+  const Sim t = simulate(1.0, 1, [] { TableSimOptions o; o.rate_error = 0.02; return o; }());
+  const CalibrationResult bad = calibrate(t.plan, read_recording_text(t.log, "t.log", t.plan).segments);
+  EXPECT_GT(bad.chi2_per_dof(), 1.5);
+  ASSERT_FALSE(bad.warnings.empty());
+  EXPECT_NE(bad.warnings[0].find("does not explain the data"), std::string::npos);
+}
+
+// ---- calibration file ---------------------------------------------------------------------
+
+CalibrationResult small_fit(std::uint16_t id = 4) {
+  const TestPlan plan = parse_plan_text(good_plan_text(0.5, id), "plan.toml");
+  const TableTruth truth = draw_table_truth(plan, kPaper, 2, 0);
+  return calibrate(plan, simulate_statistics(plan, truth, TableSimOptions{}));
+}
+
+TEST(CalibrationFile, RoundTripAndCorrection) {
+  const CalibrationResult r = small_fit();
+  CalibrationFileInfo info;
+  info.recording = "table.log";
+  info.recording_sha256 = std::string(64, 'a');
+  info.created_utc = utc_now();
+  const std::string text = format_calibration_file(r, info);
+  const ClusterCalibration c = load_calibration_text(text, "c.toml", 4);
+  EXPECT_EQ(c.cluster_id, 4);
+  EXPECT_EQ(c.format_version, 1);
+  EXPECT_EQ(c.recording_sha256, info.recording_sha256);
+  Channels y;
+  for (int k = 0; k < kChannels; ++k) y[k] = 0.37 * k - 3.0;
+  Channels corrected = y;
+  c.correct(corrected);
+  for (std::size_t i = 0; i < kSensors; ++i) {
+    EXPECT_EQ(c.sensitivity[i], r.sensors[i].sensitivity);  // 17 digits: exact
+    const Vec3 expect = r.sensors[i].sensitivity.inverse() *
+                        (y.segment<3>(3 * static_cast<Eigen::Index>(i)) - r.sensors[i].bias_mps2);
+    EXPECT_TRUE(corrected.segment<3>(3 * static_cast<Eigen::Index>(i)).isApprox(expect, 1e-14));
+  }
+  const ClusterGeometry g = c.corrected_geometry(ClusterGeometry{});
+  for (int j = 0; j < 3; ++j)
+    EXPECT_DOUBLE_EQ(g.amplitude_m[j], 0.00254 * r.vibration_factor[j]);
+  const SensorUncertainty raw{};
+  const SensorUncertainty u = c.residual_uncertainty(raw);
+  EXPECT_EQ(u.noise_mps2, raw.noise_mps2);
+  EXPECT_EQ(u.adc_lsb_mps2, raw.adc_lsb_mps2);
+  EXPECT_GT(u.scale_sigma, 0.0);
+  EXPECT_LT(u.scale_sigma, 0.003);  // far below the raw 3 %
+  EXPECT_GT(u.cross_axis_sigma, 0.0);
+  EXPECT_LT(u.cross_axis_sigma, 0.003);
+  EXPECT_GT(u.bias_sigma_mps2, 0.0);
+}
+
+TEST(CalibrationFile, LoaderErrorsNameFileLineAndReason) {
+  const std::string text = format_calibration_file(small_fit(), CalibrationFileInfo{});
+  struct Case {
+    std::string text;
+    std::string needle;
+    std::string why;
+  };
+  const std::string first_s = text.substr(text.find("sensitivity = ["));
+  const std::string first_line = first_s.substr(0, first_s.find('\n'));
+  const std::string first_b = text.substr(text.find("bias_mps2 = ["));
+  const std::string b_line = first_b.substr(0, first_b.find('\n'));
+  const std::vector<Case> cases = {
+      {replace(text, "cluster_id = 4", "cluster_id = 5"), "cluster_id = 5", "calibration of cluster 5"},
+      {replace(text, "format_version = 1", "format_version = 2"), "format_version", "not supported"},
+      {replace(text, b_line + "\n", ""), "[sensor.F0]", "missing key \"bias_mps2\""},
+      {replace(text, b_line, "bias_mps2 = [nan, 0, 0]"), "bias_mps2 = [nan", "must be finite"},
+      {replace(text, first_line, "sensitivity = [1, 0, 0, 0, 1, 0, 0, 0, 0]"),
+       "sensitivity = [1, 0, 0, 0, 1, 0, 0, 0, 0]", "singular"},
+  };
+  for (const Case& c : cases) {
+    CalibrationError::Kind kind{};
+    const std::string w = error_of([&] { load_calibration_text(c.text, "c.toml", 4); }, &kind);
+    EXPECT_EQ(kind, CalibrationError::Kind::kFile) << w;
+    EXPECT_NE(w.find(c.why), std::string::npos) << w;
+    EXPECT_EQ(w.rfind("c.toml:" + std::to_string(line_of(c.text, c.needle)) + ":", 0), 0u) << w;
+  }
+  CalibrationError::Kind kind{};
+  error_of([] { load_calibration("/nonexistent/c.toml", 1); }, &kind);
+  EXPECT_EQ(kind, CalibrationError::Kind::kInput);
+}
+
+}  // namespace
+}  // namespace gyroless::calibration
