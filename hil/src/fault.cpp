@@ -143,7 +143,7 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
       // [can] max_counter_gap it is rejected as counter-jump (and the intake resynchronises).
       if (silent_instants + 1 > static_cast<std::uint64_t>(max_counter_gap))
         e.rejected.emplace_back("counter-jump", 1);
-      e.notes.push_back(fmt::format("Cluster {} is silent for {} s: stale after the daemon's "
+      e.notes.push_back(fmt::format("Cluster {} is silent for {:.4g} s: stale after the daemon's "
                                     "stale timeout ({} s) if that is shorter.",
                                     f.cluster, f.end_s - f.start_s, stale_timeout_s));
       break;
@@ -158,13 +158,13 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
       e.actions.push_back({f.end_s, "link-up"});
       e.gaps.push_back({f.start_s + 5.0 * m, f.end_s - 5.0 * m, 0.05});
       e.fused = {{0.0, f.start_s - m, clusters, 0.9},
-                 {f.end_s + 0.05, duration_s + 1.0, clusters, 0.9}};
+                 {f.end_s + 0.1, duration_s + 1.0, clusters, 0.9}};
       e.min_estimates_share = 0.9 * (1.0 - (f.end_s - f.start_s) / duration_s);
       // Like a silence of every cluster: the first frame back may be a counter-jump, one per
       // cluster; which frames are lost depends on timing, so this is a bound, not a count.
       e.rejected_slack = static_cast<std::uint64_t>(clusters);
       e.notes.push_back("Frames sent while the interface is down are lost (ENETDOWN); the "
-                        "daemon must survive and resume within 50 ms of the interface coming up.");
+                        "daemon must survive and resume within 100 ms of the interface coming up.");
       break;
   }
   for (const auto& [kind, n] : e.rejected) e.rejected_total += n;

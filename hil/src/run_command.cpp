@@ -27,6 +27,8 @@
 #include <thread>
 
 #include <signal.h>
+#include <net/if.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <unistd.h>
@@ -239,6 +241,29 @@ int receivers_on(const std::string& iface) {
   while (std::getline(in, line))
     if (line.find(iface) != std::string::npos && line.find("rcvlist") == std::string::npos) ++n;
   return n;
+}
+
+/// Takes the interface down or up (SIOCSIFFLAGS, needs CAP_NET_ADMIN: root in the guest).
+/// In-process, so the replay's pacing is not held up by starting `ip` (~0.5 s in the guest).
+/// Returns "" or what failed.
+std::string set_link(const std::string& iface, bool up) {
+  const int fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return std::string("socket: ") + std::strerror(errno);
+  ifreq ifr{};
+  std::strncpy(ifr.ifr_name, iface.c_str(), IFNAMSIZ - 1);
+  std::string err;
+  if (::ioctl(fd, SIOCGIFFLAGS, &ifr) != 0) {
+    err = std::string("SIOCGIFFLAGS: ") + std::strerror(errno);
+  } else {
+    if (up)
+      ifr.ifr_flags = static_cast<short>(ifr.ifr_flags | IFF_UP);
+    else
+      ifr.ifr_flags = static_cast<short>(ifr.ifr_flags & ~IFF_UP);
+    if (::ioctl(fd, SIOCSIFFLAGS, &ifr) != 0)
+      err = std::string("SIOCSIFFLAGS: ") + std::strerror(errno);
+  }
+  ::close(fd);
+  return err;
 }
 
 std::string us(double ns) { return fmt::format("{:.1f} µs", ns * 1e-3); }
@@ -533,12 +558,13 @@ int run_run(const RunOptions& o) {
       // Replay, with the scenario's link actions.
       std::vector<PacedAction> actions;
       for (const auto& a : expect.actions) {
-        const std::string what = a.what == "link-down" ? "down" : "up";
+        const bool up = a.what != "link-down";
         actions.push_back({static_cast<std::uint64_t>(std::llround(a.at_s * 1e6)),
-                           [iface = o.iface, what]() {
-                             const int rc = run_process({"ip", "link", "set", iface, what});
-                             if (rc != 0)
-                               spdlog::error("run: ip link set {} {} failed ({})", iface, what, rc);
+                           [iface = o.iface, up]() {
+                             const std::string err = set_link(iface, up);
+                             if (!err.empty())
+                               spdlog::error("run: cannot take {} {}: {}", iface,
+                                             up ? "up" : "down", err);
                            },
                            a.what});
       }

@@ -17,8 +17,9 @@ if [ "$mode" = live ] && "$daemon" --help | grep -q "Live mode (SocketCAN) is no
 fi
 for f in "${scenarios[@]}"; do
   window=()
-  # link-down: 20 ms, so that the counter advance stays within max_counter_gap (100).
-  [ "$f" = link-down ] && window=(--fault-start 0.1 --fault-end 0.12)
+  # link-down: 20 ms, so that the counter advance stays within max_counter_gap (100), in a
+  # 0.5 s flight, so that 0.38 s follow the interface coming back.
+  [ "$f" = link-down ] && window=(--fault-start 0.1 --fault-end 0.12 --duration 0.5)
   "$hil" -q simulate --scenario rocket --clusters 2 --adc-bits 16 --sensitivity-v-per-g 0.0125 \
       --fault "$f" "${window[@]}" --out "sim-$f"
 done

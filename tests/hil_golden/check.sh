@@ -24,9 +24,10 @@ case "$mode" in
     "$hil" -q run --sim "$golden" --out run --gyrolessd "$daemon" --no-plots || rc=$?
     [ -f run/capture.log ] || { echo "FAIL: no capture (run exit $rc)"; exit 1; }
     "$hil" decode run/capture.log > got.csv
-    # Live: the daemon may fuse an instant with one cluster fewer when a frame is late.
+    # Live: the daemon fuses an instant with one cluster fewer when a frame is later than [can]
+    # deadline_s; in the QEMU guest (14-30x slower) that happened on up to 3 % of the rows.
     /usr/bin/python3 "$here/diff_rates.py" got.csv "$golden/samples.log.chk" \
-        --max-cluster-diff 0.02
+        --max-cluster-diff 0.05
     [ "$rc" = 0 ] || { echo "FAIL: gyroless-hil run exit $rc (run/checks.txt)"; cat run/checks.txt; exit 1; } ;;
   *) echo "usage: check.sh offline|live HIL DAEMON WORK" >&2; exit 2 ;;
 esac
