@@ -88,4 +88,22 @@ if(GYROLESS_BUILD_TESTS)
     LIBS gyroless::config)
   target_compile_definitions(systemd_example_config_test PRIVATE
     GYROLESS_EXAMPLE_TOML="${PROJECT_SOURCE_DIR}/systemd/example.toml")
+  # The real daemon on vcan (hil/vm/with-vcan) against a fake systemd notify socket: READY
+  # after bind, STATUS, watchdog period, pings stop when the loop stalls. Label "hil".
+  add_test(NAME systemd_notify_watchdog
+           COMMAND ${PROJECT_SOURCE_DIR}/systemd/tests/notify_watchdog.sh
+                   $<TARGET_FILE:gyrolessd> ${CMAKE_CURRENT_BINARY_DIR}/systemd_notify_watchdog)
+  set_tests_properties(systemd_notify_watchdog PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2)
+  # The real daemon under strace on vcan: every system call inside the unit's
+  # SystemCallFilter=, every socket family inside RestrictAddressFamilies=. Label "hil".
+  add_test(NAME systemd_syscall_filter
+           COMMAND ${PROJECT_SOURCE_DIR}/systemd/tests/syscall_filter.sh
+                   $<TARGET_FILE:gyrolessd> $<TARGET_FILE:gyroless-hil>
+                   ${CMAKE_CURRENT_BINARY_DIR}/systemd_syscall_filter)
+  set_tests_properties(systemd_syscall_filter PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2
+                       SKIP_RETURN_CODE 77)
+  # A bad config under a journal stream: <N>-prefixed lines, errors at <3> with FILE:LINE, 78.
+  add_test(NAME systemd_journal_stream
+           COMMAND ${PROJECT_SOURCE_DIR}/systemd/tests/journal_stream.sh $<TARGET_FILE:gyrolessd>)
+  set_tests_properties(systemd_journal_stream PROPERTIES LABELS "integration" TIMEOUT 60)
 endif()
