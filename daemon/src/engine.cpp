@@ -213,12 +213,10 @@ void Engine::flush(double now) noexcept {
 void Engine::send_health(double now, const can::DaemonState* state_override) noexcept {
   can::Health h;
   h.state = state_override != nullptr ? *state_override : state(now);
-  const can::IntakeCounters& ic = intake_.counters();
   h.frames_received = static_cast<std::uint32_t>(counters_.frames_in - counters_.ignored);
   h.frames_rejected = static_cast<std::uint32_t>(counters_.rejected.total());
   h.samples_missing = static_cast<std::uint32_t>(counters_.missing);
   h.estimates_published = static_cast<std::uint32_t>(counters_.published);
-  (void)ic;
   const can::Frame f =
       encode_health_page(health_out_, h, health_.update(now, pipeline_, intake_.cluster_counters()));
   sink_.begin_burst();

@@ -540,6 +540,17 @@ void Live::reload() {
          options_.config_path);
     return;
   }
+  // CALIBRATION CALL SITE: the calibration files of the new configuration are not read here
+  // yet (gyrolessd_main applies them at start). Until they are, a reload that names any is
+  // refused, so that SIGHUP can never swap a calibrated cluster for an uncalibrated one.
+  for (const ClusterConfig& c : next.clusters) {
+    if (!c.calibration_file.empty()) {
+      fail("cluster " + std::to_string(c.id) + ": calibration = \"" +
+           c.calibration_file.string() +
+           "\": calibration files are not re-read on SIGHUP in this version (restart instead)");
+      return;
+    }
+  }
   const bool same_ports = next.can.interfaces == config_.can.interfaces &&
                           next.can.output_iface() == config_.can.output_iface();
   std::vector<Port> ports;
@@ -563,6 +574,9 @@ void Live::reload() {
       return;
     }
   }
+  // Publish what the old configuration had assembled before the new engine takes over the
+  // output encoders' counters.
+  engine_->flush(monotonic_s());
   std::unique_ptr<Engine> engine;
   try {
     engine = std::make_unique<Engine>(next, counters_, *this, this, monotonic_s(), engine_.get());
@@ -575,13 +589,6 @@ void Live::reload() {
       next.daemon.cpu_affinity != config_.daemon.cpu_affinity) {
     log_.warn("reload: [daemon] real-time settings change only at the next start");
   }
-  for (const ClusterConfig& c : next.clusters) {
-    if (!c.calibration_file.empty()) {
-      log_.warn("cluster {}: calibration = \"{}\" is not applied by this version", c.id,
-                c.calibration_file.string());
-    }
-  }
-  engine_->flush(monotonic_s());  // publish what the old configuration had assembled
   if (!same_ports) {
     const auto drop = [&](Port& p) {
       if (p.sock.is_open()) ::epoll_ctl(epoll_, EPOLL_CTL_DEL, p.sock.fd(), nullptr);
@@ -643,13 +650,6 @@ int Live::run() {
     log_.error("{}", why);
     return kExitNoPerm;
   }
-  for (const ClusterConfig& c : config_.clusters) {
-    if (!c.calibration_file.empty()) {
-      log_.warn("cluster {}: calibration = \"{}\" is not applied by this version", c.id,
-                c.calibration_file.string());
-    }
-  }
-
   // Sockets: every one must open (interface present, CAN, permitted) before READY=1.
   for (const std::string& name : config_.can.interfaces) {
     Port p;
