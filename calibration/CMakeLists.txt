@@ -42,6 +42,10 @@ if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(calibration_io_test LABELS unit calibration
     SOURCES tests/io_test.cpp
     LIBS gyroless::calibration)
+  # Own binary: it replaces the global operator new to count allocations.
+  gyroless_add_test(calibration_no_alloc_test LABELS unit calibration
+    SOURCES tests/no_alloc_test.cpp
+    LIBS gyroless::calibration gyroless::counting_allocator)
   gyroless_add_test(calibration_fit_test LABELS calibration
     SOURCES tests/fit_test.cpp
     LIBS gyroless::calibration gyroless::estimator)
