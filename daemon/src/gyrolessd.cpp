@@ -1,6 +1,7 @@
 #include "gyroless/daemon/gyrolessd.hpp"
 
 #include "gyroless/config/config.hpp"
+#include "gyroless/pipeline/calibrations.hpp"
 #include "gyroless/daemon/journal_sink.hpp"
 #include "gyroless/daemon/live.hpp"
 
@@ -87,6 +88,9 @@ void log_config(spdlog::logger& log, const Config& cfg) {
     log.debug("  cluster {}: position [{}, {}, {}] m, orientation [{}, {}, {}] deg", c.id,
               c.mount.position_m.x(), c.mount.position_m.y(), c.mount.position_m.z(), deg.x(),
               deg.y(), deg.z());
+    if (c.correction) {
+      log.info("  cluster {}: calibrated from {}", c.id, c.calibration_file.string());
+    }
   }
 }
 
@@ -183,6 +187,11 @@ int gyrolessd_main(int argc, char** argv) {
     for (const auto& d : e.diagnostics()) log->error("{}", d.to_string());
     if (e.kind() == ConfigError::Kind::kCannotOpen) return kExitNoInput;
     log->error("{}: {} configuration error(s)", config_path, e.diagnostics().size());
+    return kExitConfig;
+  }
+  if (const auto problems = apply_calibrations(config); !problems.empty()) {
+    for (const auto& d : problems) log->error("{}", d.to_string());
+    log->error("{}: {} calibration file(s) rejected", config_path, problems.size());
     return kExitConfig;
   }
   log_config(*log, config);

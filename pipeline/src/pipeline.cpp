@@ -44,7 +44,10 @@ Pipeline::Pipeline(const Config& config)
     s.geometry = c.geometry;
     s.mount = c.mount;
     s.cluster_from_body = c.mount.body_from_cluster.transpose();
-    s.estimator = make_estimator(config.method, c.geometry, config.estimator);
+    s.correction = c.correction;
+    EstimatorOptions options = config.estimator;
+    if (c.calibrated_sensor) options.sensor = *c.calibrated_sensor;
+    s.estimator = make_estimator(config.method, c.geometry, options);
     if (!s.estimator) {
       throw std::invalid_argument("gyroless::Pipeline: no estimator for method " +
                                   std::string(to_string(config.method)));
@@ -116,6 +119,7 @@ Pipeline::PushResult Pipeline::push_impl(std::uint16_t cluster_id, double t, con
   s.present = true;
   s.sample.t = t;
   s.sample.y = y;
+  if (s.correction) s.correction->apply(s.sample.y);
   s.sample.phase_rad = phase_rad != nullptr ? *phase_rad : s.geometry.phase_at(t);
   ++counters_.samples;
   ++cluster_counters_[static_cast<std::size_t>(idx)].samples;

@@ -10,6 +10,7 @@
 #include "gyroless/can/intake.hpp"
 #include "gyroless/can/output.hpp"
 #include "gyroless/core/cluster.hpp"
+#include "gyroless/core/correction.hpp"
 #include "gyroless/core/mount.hpp"
 #include "gyroless/estimator/estimator.hpp"
 #include "gyroless/estimator/fusion.hpp"
@@ -79,9 +80,15 @@ struct ClusterConfig {
   AdcConfig adc;             // [can] defaults, overridden per cluster
   can::ChannelScale scale{can::ChannelScale::paper()};  // adc.scale(): counts -> m/s^2
   /// `calibration = "path"`, resolved against the configuration file's directory; empty when
-  /// not given. Reserved for the calibration file of docs/calibration.md: parsed here, not
-  /// read (the calibration module loads it).
+  /// not given. load_config only resolves it; apply_calibrations (pipeline/calibrations.hpp)
+  /// reads and checks the file and fills the two members below.
   std::filesystem::path calibration_file;
+  /// From the calibration file: raw outputs -> corrected specific force (Pipeline applies it
+  /// to every sample of this cluster), and the sensor uncertainty left after calibration,
+  /// which this cluster's estimator assumes instead of Config::estimator.sensor. Empty when
+  /// the cluster is not calibrated.
+  std::optional<SensorCorrection> correction;
+  std::optional<SensorUncertainty> calibrated_sensor;
   int line{0};               // line of the [[cluster]] header (for messages)
 };
 

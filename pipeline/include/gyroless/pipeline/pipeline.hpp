@@ -28,6 +28,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -88,8 +89,9 @@ class Pipeline {
     const Estimate* emitted{nullptr};
   };
 
-  /// Feeds one cluster sample: t (s), the 21 outputs (m/s^2, cluster frame). The drive phase
-  /// is computed from the configuration, geometry.phase_at(t) (SAMPLES.csv replay).
+  /// Feeds one cluster sample: t (s), the 21 raw outputs (m/s^2, cluster frame; a calibrated
+  /// cluster's ClusterConfig::correction is applied here). The drive phase is computed from
+  /// the configuration, geometry.phase_at(t) (SAMPLES.csv replay).
   PushResult push(std::uint16_t cluster_id, double t, const Channels& y) noexcept;
   /// The same with the drive phase measured at the sampling instant (rad, V1 V2 V3), as a
   /// CAN sample frame carries it (can::Sample::phase_rad). The configured phase is not used.
@@ -129,6 +131,7 @@ class Pipeline {
     Mount mount;
     Mat3 cluster_from_body{Mat3::Identity()};  // R^T
     std::unique_ptr<ClusterEstimator> estimator;
+    std::optional<SensorCorrection> correction;  // the cluster's calibration, if any
     bool present{false};  // has a sample in the pending instant
     ClusterSample sample;
   };

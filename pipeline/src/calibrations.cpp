@@ -1,0 +1,51 @@
+#include "gyroless/pipeline/calibrations.hpp"
+
+#include "gyroless/calibration/calibration_file.hpp"
+
+#include <exception>
+#include <string>
+
+namespace gyroless {
+
+std::vector<ConfigDiagnostic> apply_calibrations(Config& config) {
+  std::vector<ConfigDiagnostic> problems;
+  std::vector<ClusterConfig> updated = config.clusters;
+  for (std::size_t i = 0; i < updated.size(); ++i) {
+    ClusterConfig& c = updated[i];
+    if (c.calibration_file.empty()) continue;
+    ConfigDiagnostic d;
+    d.file = config.source;
+    d.line = c.line;
+    d.key_path = "cluster[" + std::to_string(i) + "].calibration";
+    try {
+      const calibration::ClusterCalibration cal =
+          calibration::load_calibration(c.calibration_file, c.id);
+      SensorCorrection corr;
+      for (std::size_t s = 0; s < static_cast<std::size_t>(kSensors); ++s) {
+        corr.matrix[s] = cal.sensitivity_inverse[s];
+        corr.bias[s] = cal.bias_mps2[s];
+      }
+      c.correction = corr;
+      c.calibrated_sensor = cal.residual_uncertainty(config.estimator.sensor);
+      c.geometry = cal.corrected_geometry(c.geometry);
+    } catch (const calibration::CalibrationError& e) {
+      d.message = std::string("cluster ") + std::to_string(c.id) + ": calibration rejected: " +
+                  e.what();
+      problems.push_back(std::move(d));
+    } catch (const std::exception& e) {
+      d.message = std::string("cluster ") + std::to_string(c.id) + ": calibration " +
+                  c.calibration_file.string() + ": " + e.what();
+      problems.push_back(std::move(d));
+    }
+  }
+  if (problems.empty()) config.clusters = std::move(updated);
+  return problems;
+}
+
+std::size_t calibrated_clusters(const Config& config) noexcept {
+  std::size_t n = 0;
+  for (const auto& c : config.clusters) n += c.correction ? 1U : 0U;
+  return n;
+}
+
+}  // namespace gyroless
