@@ -1,10 +1,13 @@
 // gyrolessd live mode: the event loop. See live.hpp and docs/daemon.md.
 #include "gyroless/daemon/live.hpp"
 
+#include "gyroless/pipeline/calibrations.hpp"
+
 #include "gyroless/can/ids.hpp"
 #include "gyroless/daemon/engine.hpp"
 #include "gyroless/daemon/gyrolessd.hpp"
 #include "gyroless/daemon/sd_notify.hpp"
+#include "gyroless/pipeline/calibrations.hpp"
 #include "gyroless/socketcan/socket.hpp"
 
 #include <linux/can/error.h>
@@ -540,16 +543,13 @@ void Live::reload() {
          options_.config_path);
     return;
   }
-  // CALIBRATION CALL SITE: the calibration files of the new configuration are not read here
-  // yet (gyrolessd_main applies them at start). Until they are, a reload that names any is
-  // refused, so that SIGHUP can never swap a calibrated cluster for an uncalibrated one.
-  for (const ClusterConfig& c : next.clusters) {
-    if (!c.calibration_file.empty()) {
-      fail("cluster " + std::to_string(c.id) + ": calibration = \"" +
-           c.calibration_file.string() +
-           "\": calibration files are not re-read on SIGHUP in this version (restart instead)");
-      return;
-    }
+  // The calibration files are re-read with the configuration: a bad one keeps the running
+  // configuration (and its calibrations) whole, like a bad configuration does.
+  if (const auto problems = apply_calibrations(next); !problems.empty()) {
+    for (const auto& d : problems) log_.error("{}", d.to_string());
+    fail(std::to_string(problems.size()) + " calibration file(s) rejected for " +
+         options_.config_path);
+    return;
   }
   const bool same_ports = next.can.interfaces == config_.can.interfaces &&
                           next.can.output_iface() == config_.can.output_iface();
