@@ -159,7 +159,8 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
       e.gaps.push_back({f.start_s + 5.0 * m, f.end_s - 5.0 * m, 0.05});
       e.fused = {{0.0, f.start_s - m, clusters, 0.9},
                  {f.end_s + 0.1, duration_s + 1.0, clusters, 0.9}};
-      e.min_estimates_share = 0.9 * (1.0 - (f.end_s - f.start_s) / duration_s);
+      // Lost: the window and up to 100 ms of recovery after it.
+      e.min_estimates_share = 0.9 * (1.0 - (f.end_s - f.start_s + 0.1) / duration_s);
       // Like a silence of every cluster: the first frame back may be a counter-jump, one per
       // cluster; which frames are lost depends on timing, so this is a bound, not a count.
       e.rejected_slack = static_cast<std::uint64_t>(clusters);

@@ -27,10 +27,14 @@ script=$work/all.sh
 {
   echo 'set -u; fail=0'
   for f in "${scenarios[@]}"; do
+    # link-down at a quarter of real time: taking vcan down costs ~0.1 s in the QEMU guest, and
+    # the replay would catch up with a burst that lands before the daemon has reopened its
+    # sockets (a pacing artefact, not the daemon's recovery time).
+    speed=1; [ "$f" = link-down ] && speed=0.25
     if [ "$mode" = offline ]; then
       echo "'$hil' -q run --offline --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
     else
-      echo "'$hil' -q run --no-vm --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
+      echo "'$hil' -q run --no-vm --speed $speed --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
     fi
     echo "echo \"== $f: \$(tail -1 run-$f.txt)\""
   done
