@@ -25,7 +25,8 @@ Options:
   --max-rms LIST   acceptance limits passed to compare, e.g. p=0.5,q=0.1 (exit 1 if exceeded)
   --sweep LIST     also run these cluster counts (e.g. 2,10,100,500) offline and print an RMS table
   --offline        no bus: gyrolessd --replay of the same frames instead of the live daemon
-  --speed F        replay speed factor for the bus run (default 1 = real time)
+  --speed F        replay speed factor for the bus run (default: 1 = real time on a native
+                   vcan, 0.2 in the QEMU guest, which is 14-30x slower than the host)
   -h, --help       this text
 
 Writes DIR/sim/ (samples.log, truth.csv, config.toml, expect.toml), DIR/run/ (report.md,
@@ -43,7 +44,7 @@ out="$repo/out/main"
 max_rms=""
 sweep=""
 offline=0
-speed=1
+speed=auto
 step="parsing the command line"
 
 die() {
@@ -75,7 +76,8 @@ parse_args() {
   # Merhav integrates over one vibration period (1 kHz): at 2 kHz it would have 2 samples per
   # period and report every instant invalid. 32 samples per period is comfortable.
   if [ "$method" = merhav ]; then rate=32000; else rate=2000; fi
-  [[ $speed =~ ^[0-9]+([.][0-9]+)?$ ]] || die "--speed must be a positive number, got '$speed'"
+  [[ $speed = auto || $speed =~ ^[0-9]+([.][0-9]+)?$ ]] ||
+    die "--speed must be a positive number, got '$speed'"
   mkdir -p "$out"
   out=$(cd "$out" && pwd)
   case "$out" in
@@ -161,12 +163,19 @@ run_hil() {
   "$hil" -q simulate --scenario rocket --clusters "$clusters" --errors paper --rate "$rate" \
          --adc-bits 16 --sensitivity-v-per-g 0.0125 --out "$out/sim"
   sed -i "s/^method = \"gls\"\$/method = \"$method\"/" "$out/sim/config.toml"
+  local probe
+  probe=$("$repo/hil/vm/with-vcan" --probe)
+  if [ "$speed" = auto ]; then
+    # In the QEMU guest the daemon cannot keep up with 10 clusters' 20000 frames/s in real
+    # time (measured: 65 % of the instants estimated at speed 1); a fifth of it is comfortable.
+    case "$probe" in qemu*) speed=0.2 ;; *) speed=1 ;; esac
+  fi
   local args=(run --sim "$out/sim" --out "$out/run" --gyrolessd "$daemon" --speed "$speed")
   if [ "$offline" = 1 ]; then
     banner "gyroless-hil run --offline: gyrolessd --replay of the frames (no bus)"
     args+=(--offline)
   else
-    banner "gyroless-hil run: the live gyrolessd on vcan0 ($("$repo/hil/vm/with-vcan" --probe))"
+    banner "gyroless-hil run: the live gyrolessd on vcan0, speed $speed (with-vcan: $probe)"
   fi
   (cd "$out" && "$hil" "${args[@]}")
   if [ -n "$max_rms" ]; then
