@@ -39,11 +39,11 @@ gyroless_target_defaults(gyroless-cal)
 install(TARGETS gyroless-cal RUNTIME DESTINATION bin)
 
 if(GYROLESS_BUILD_TESTS)
-  gyroless_add_test(calibration_io_test LABELS unit calibration
+  gyroless_add_test(calibration_io_test LABELS unit
     SOURCES tests/io_test.cpp
     LIBS gyroless::calibration)
   # Own binary: it replaces the global operator new to count allocations.
-  gyroless_add_test(calibration_no_alloc_test LABELS unit calibration
+  gyroless_add_test(calibration_no_alloc_test LABELS unit
     SOURCES tests/no_alloc_test.cpp
     LIBS gyroless::calibration gyroless::counting_allocator)
   gyroless_add_test(calibration_fit_test LABELS calibration

@@ -105,7 +105,7 @@ TEST(Fit, CandumpRecordingRecoversTheTruthWithinItsSigma) {
   // chi2/dof of a correct model: 1 within 5 sigma of its sampling spread sqrt(2/dof).
   EXPECT_NEAR(r.chi2_per_dof(), 1.0, 5.0 * std::sqrt(2.0 / r.dof));
   const Errors e = compare(r, truth);
-  // Every normalised error within 4.5 sigma (88 parameters: P(any beyond) ~ 6e-4).
+  // Every normalised error within 4.5 sigma (84 parameters: P(any beyond) ~ 6e-4).
   EXPECT_LT(e.max_abs_z, 4.5);
   // Residuals after the fit: the noise (+ quantisation), per channel within 2 %.
   const double lsb = 0.1197 / 16.0;
