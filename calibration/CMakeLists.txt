@@ -1,12 +1,7 @@
 # gyroless::calibration: spin-table calibration with Ceres (docs/calibration.md), and the
 # gyroless-cal tool (a thin main over cli.cpp).
-if(GYROLESS_SANITIZE)
-  # Debian's libceres is built without ASan, so its Eigen code trusts glibc's 16-byte aligned
-  # malloc; Eigen compiled with -fsanitize=address switches to its own aligned allocator. Mixed
-  # in one binary, memory from one is freed by the other. Use the library's convention here.
-  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
-endif()
-
+# Sanitizer builds: see cmake/GyrolessWarnings.cmake for Eigen's allocator convention,
+# which must match Debian's (non-sanitized) libceres across every binary.
 add_library(gyroless_calibration
   src/plan.cpp
   src/recording.cpp

@@ -6,6 +6,12 @@ set(GYROLESS_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conv
 if(GYROLESS_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
+  # Debian's libceres is built without ASan, so its Eigen code trusts glibc's 16-byte aligned
+  # malloc; Eigen compiled with -fsanitize=address switches to its own aligned allocator, and
+  # memory from one would be freed by the other. Eigen's allocator functions are inline, so
+  # one convention must hold in every translation unit of a binary (the daemon and the tests
+  # link the calibration code too): the library's, everywhere.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 function(gyroless_target_defaults target)
