@@ -18,6 +18,8 @@ packages=(
   # packaging: systemd-analyze verify of the unit, dpkg-shlibdeps for the .deb's Depends,
   # strace for the check of the unit's system-call filter against the daemon
   systemd dpkg-dev strace
+  # the HIL report's plots (gyroless-hil compare / run / study, the main job)
+  gnuplot-nox
 )
 
 missing=()
