@@ -22,7 +22,10 @@ rm -rf "$work" && mkdir -p "$work" && cd "$work"
 
 "$src/hil/vm/with-vcan" --timeout 600 -- bash -c '
   set -u
-  strace -f -qq -o trace.txt "$0" --config sim/config.toml > daemon.log 2>&1 & tracer=$!
+  # LeakSanitizer stops the world with ptrace at exit, which fails under strace (the sanitizer
+  # build then aborts with 134); leaks are checked by every other test of that build.
+  ASAN_OPTIONS="${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0" \
+    strace -f -qq -o trace.txt "$0" --config sim/config.toml > daemon.log 2>&1 & tracer=$!
   for i in $(seq 300); do grep -q "live:" daemon.log 2>/dev/null && break; sleep 0.1; done
   pid=$(pgrep -P $tracer)   # signals go to the daemon, not to strace
   canplayer -I sim/samples.log
