@@ -34,11 +34,14 @@ double rms(const std::array<Vec3, kSensors>& a) {
 }  // namespace
 
 void ClusterCalibration::correct(Channels& y) const noexcept {
-  for (int i = 0; i < kSensors; ++i) {
-    const auto u = static_cast<std::size_t>(i);
-    const Vec3 v = y.segment<3>(3 * i) - bias_mps2[u];
-    y.segment<3>(3 * i) = sensitivity_inverse[u] * v;
-  }
+  apply_sensor_correction(sensitivity_inverse, bias_mps2, y);
+}
+
+SensorCorrection ClusterCalibration::sensor_correction() const noexcept {
+  SensorCorrection c;
+  c.matrix = sensitivity_inverse;
+  c.bias = bias_mps2;
+  return c;
 }
 
 ClusterGeometry ClusterCalibration::corrected_geometry(const ClusterGeometry& nominal) const noexcept {

@@ -20,12 +20,7 @@ std::vector<ConfigDiagnostic> apply_calibrations(Config& config) {
     try {
       const calibration::ClusterCalibration cal =
           calibration::load_calibration(c.calibration_file, c.id);
-      SensorCorrection corr;
-      for (std::size_t s = 0; s < static_cast<std::size_t>(kSensors); ++s) {
-        corr.matrix[s] = cal.sensitivity_inverse[s];
-        corr.bias[s] = cal.bias_mps2[s];
-      }
-      c.correction = corr;
+      c.correction = cal.sensor_correction();
       c.calibrated_sensor = cal.residual_uncertainty(config.estimator.sensor);
       c.geometry = cal.corrected_geometry(c.geometry);
     } catch (const calibration::CalibrationError& e) {

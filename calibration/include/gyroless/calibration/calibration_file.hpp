@@ -5,6 +5,7 @@
 
 #include "gyroless/calibration/calibration.hpp"
 #include "gyroless/core/cluster.hpp"
+#include "gyroless/core/correction.hpp"
 #include "gyroless/core/sensor_model.hpp"
 
 #include <array>
@@ -33,6 +34,8 @@ struct ClusterCalibration {
 
   /// Raw m/s^2 -> corrected specific force estimate, per sensor a = S^-1 (y - b). No allocation.
   void correct(Channels& y) const noexcept;
+  /// The same correction as a plain value (what a configured cluster carries).
+  SensorCorrection sensor_correction() const noexcept;
   /// The nominal geometry with each vibration amplitude scaled by its calibrated
   /// amplitude x frequency factor (the Coriolis term is proportional to n omega).
   ClusterGeometry corrected_geometry(const ClusterGeometry& nominal) const noexcept;

@@ -9,6 +9,17 @@
 
 namespace gyroless {
 
+/// a_i = matrix[i] (y_i - bias[i]) in place on the 21 channels F0x..V3z (the one loop behind
+/// SensorCorrection::apply and calibration::ClusterCalibration::correct). No allocation.
+inline void apply_sensor_correction(const std::array<Mat3, kSensors>& matrix,
+                                    const std::array<Vec3, kSensors>& bias, Channels& y) noexcept {
+  for (int i = 0; i < kSensors; ++i) {
+    const auto ui = static_cast<std::size_t>(i);
+    const Vec3 raw = y.segment<3>(3 * i) - bias[ui];
+    y.segment<3>(3 * i) = matrix[ui] * raw;
+  }
+}
+
 struct SensorCorrection {
   std::array<Mat3, kSensors> matrix;  // S_i^-1 (identity: no correction)
   std::array<Vec3, kSensors> bias;    // b_i, m/s^2
@@ -19,13 +30,7 @@ struct SensorCorrection {
   }
 
   /// In place, on the 21 channels F0x..V3z. No allocation, no exceptions.
-  void apply(Channels& y) const noexcept {
-    for (int i = 0; i < kSensors; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      const Vec3 raw = y.segment<3>(3 * i) - bias[ui];
-      y.segment<3>(3 * i) = matrix[ui] * raw;
-    }
-  }
+  void apply(Channels& y) const noexcept { apply_sensor_correction(matrix, bias, y); }
 };
 
 }  // namespace gyroless
