@@ -11,7 +11,7 @@
 // 3-unknown problem in w alone:
 //   q(w) = v(w)^T S v(w) - 2 v(w)^T b_S + const,  v(w) = (s(w), w),
 //   S = N_vv - N_vu N_uu^-1 N_uv,  b_S = b_v - N_vu N_uu^-1 b_u.
-// Gauss-Newton on q (the exact ML, not a linearisation) starts from the better of
+// Newton on q (the exact ML, not a linearisation; solve_rate) starts from the better of
 // w_sym = +-sqrt(lambda_max(P)) u_max (P = W2 - tr(W2)/2 I = w w^T, signed by c) and c itself.
 // A is sparse (every row has at most 4 entries: all sensors lie on the cluster axes), so the
 // whole estimate costs a few thousand flops. ML weights every channel by the white variance;
@@ -23,6 +23,7 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
+#include <type_traits>
 #include <utility>
 
 namespace gyroless {
@@ -37,9 +38,62 @@ using Vec15 = Eigen::Matrix<double, 15, 1>;
 using Mat15 = Eigen::Matrix<double, 15, 15>;
 using Mat69 = Eigen::Matrix<double, 6, 9>;
 
+/// Index of the symmetric 3x3 entry (a, b) in the order (00, 11, 22, 01, 02, 12).
+constexpr int sym6(int a, int b) noexcept { return a == b ? a : a + b + 2; }
+
+/// The GLS weights (inverse covariances) of the 7 sensors, stored entry by entry across the
+/// sensors (e[k][i]: entry k = sym6(a, b) of sensor i) so that the 7 inverses are computed
+/// together in vector lanes. Lane 7 is padding.
+constexpr int kLanes = 8;
 struct Weights {
-  std::array<Mat3, kSensors> w;  // inverse covariance per sensor
+  alignas(16) std::array<std::array<double, kLanes>, 6> e{};
+  double at(int i, int a, int b) const noexcept {
+    return e[static_cast<std::size_t>(sym6(a, b))][static_cast<std::size_t>(i)];
+  }
+  Vec3 times(int i, const Vec3& r) const noexcept {
+    return {at(i, 0, 0) * r[0] + at(i, 0, 1) * r[1] + at(i, 0, 2) * r[2],
+            at(i, 0, 1) * r[0] + at(i, 1, 1) * r[1] + at(i, 1, 2) * r[2],
+            at(i, 0, 2) * r[0] + at(i, 1, 2) * r[1] + at(i, 2, 2) * r[2]};
+  }
+  void set_isotropic(double w) noexcept {
+    for (std::size_t k = 0; k < 6; ++k) e[k].fill(k < 3 ? w : 0.0);
+  }
 };
+
+/// The specific force at each sensor at which its weight is evaluated, one lane per sensor.
+struct Forces {
+  alignas(16) std::array<std::array<double, kLanes>, 3> f{};
+  void set(int i, const Vec3& v) noexcept {
+    for (std::size_t a = 0; a < 3; ++a) f[a][static_cast<std::size_t>(i)] = v[static_cast<Eigen::Index>(a)];
+  }
+};
+
+/// The inverse of SensorUncertainty::covariance(f) (the GLS weight) of every sensor, written
+/// out and inverted by cofactors:
+///   C^2 (|f|^2 I + f f^T) + (S^2 - 2 C^2) diag(f o f) + white I.
+/// One branch-free loop over the lanes, which the compiler vectorises.
+void set_weights(Weights& wt, const SensorUncertainty& u, const Forces& f) noexcept {
+  const double c2 = u.cross_axis_sigma * u.cross_axis_sigma;
+  const double diag = u.scale_sigma * u.scale_sigma - c2;  // C^2 + (S^2 - 2 C^2)
+  const double white = u.white_variance();
+  for (std::size_t i = 0; i < kLanes; ++i) {
+    const double x = f.f[0][i], y = f.f[1][i], z = f.f[2][i];
+    const double x2 = x * x, y2 = y * y, z2 = z * z;
+    const double base = c2 * (x2 + y2 + z2) + white;
+    const double m00 = base + diag * x2, m11 = base + diag * y2, m22 = base + diag * z2;
+    const double m01 = c2 * x * y, m02 = c2 * x * z, m12 = c2 * y * z;
+    const double c00 = m11 * m22 - m12 * m12;
+    const double c01 = m02 * m12 - m01 * m22;
+    const double c02 = m01 * m12 - m02 * m11;
+    const double inv_det = 1.0 / (m00 * c00 + m01 * c01 + m02 * c02);
+    wt.e[0][i] = c00 * inv_det;
+    wt.e[1][i] = (m00 * m22 - m02 * m02) * inv_det;
+    wt.e[2][i] = (m00 * m11 - m01 * m01) * inv_det;
+    wt.e[3][i] = c01 * inv_det;
+    wt.e[4][i] = c02 * inv_det;
+    wt.e[5][i] = (m01 * m02 - m00 * m12) * inv_det;
+  }
+}
 
 // ---- the sparse linear design ---------------------------------------------------------------
 
@@ -71,26 +125,8 @@ Mat3 sym_inverse(const Eigen::MatrixBase<M>& m) noexcept {
   return out * inv_det;
 }
 
-/// Inverse of SensorUncertainty::covariance(f) (the GLS weight of one sensor), written out:
-///   C^2 (|f|^2 I + f f^T) + (S^2 - 2 C^2) diag(f o f) + white I.
-Mat3 weight_at(const SensorUncertainty& u, const Vec3& f) noexcept {
-  const double c2 = u.cross_axis_sigma * u.cross_axis_sigma;
-  const double d2 = u.scale_sigma * u.scale_sigma - 2.0 * c2;
-  const double white = u.white_variance();
-  const Vec3 f2 = f.cwiseAbs2();
-  const double n2 = f2.sum();
-  Mat3 cov;
-  cov(0, 0) = c2 * (n2 + f2[0]) + d2 * f2[0] + white;
-  cov(1, 1) = c2 * (n2 + f2[1]) + d2 * f2[1] + white;
-  cov(2, 2) = c2 * (n2 + f2[2]) + d2 * f2[2] + white;
-  cov(0, 1) = c2 * f[0] * f[1];
-  cov(0, 2) = c2 * f[0] * f[2];
-  cov(1, 2) = c2 * f[1] * f[2];
-  return sym_inverse(cov);
-}
-
 /// LDL^T of a symmetric 3x3 matrix (no pivoting: the Gauss-Newton Hessian is positive
-/// semi-definite) and the solve. ok() is false when a pivot is not positive against the
+/// semi-definite, and a Newton Hessian that is not is meant to fail) and the solve. ok() is false when a pivot is not positive against the
 /// largest diagonal entry (1e-14): the rate is not determined.
 struct Ldlt3 {
   double d0{0}, d1{0}, d2{0}, l10{0}, l20{0}, l21{0};
@@ -189,19 +225,28 @@ inline std::array<double, 10> column_scales(const AxisPattern& p, double rho, do
   return g;
 }
 
-/// One entry of the upper triangle a sensor on axis j adds to: N(lo, hi) += g_a g_c W(ra, rc).
+/// Column group of active column a of AxisPattern: 0 f0 (scale 1), 1 W2 and alpha (rho),
+/// 2 Coriolis (2 nu).
+constexpr int column_group(std::size_t a) noexcept { return a < 3 ? 0 : (a < 8 ? 1 : 2); }
+
+/// One entry of the upper triangle the sensors on axis j add to:
+///   N(lo, hi) += g_a g_c W(ra, rc) = coef * (sum over the axis' sensors of kappa_kind W(ra, rc)),
+/// kappa = (1, rho, rho^2, nu, rho nu, nu^2), coef = sign_a sign_c 2^(Coriolis columns).
 struct PairTerm {
-  int lo, hi, ra, rc;
-  std::size_t a, c;
+  int lo, hi, kind, entry;
+  double coef;
 };
 constexpr std::array<PairTerm, 55> pair_terms(int j) noexcept {
   const AxisPattern p = axis_pattern(j);
+  constexpr int kinds[3][3] = {{0, 1, 3}, {1, 2, 4}, {3, 4, 5}};
   std::array<PairTerm, 55> out{};
   std::size_t n = 0;
   for (std::size_t a = 0; a < 10; ++a)
     for (std::size_t c = a; c < 10; ++c) {
-      out[n++] = PairTerm{std::min(p.col[a], p.col[c]), std::max(p.col[a], p.col[c]), p.row[a],
-                          p.row[c], a, c};
+      const int ga = column_group(a), gc = column_group(c);
+      const double coef = p.sign[a] * p.sign[c] * (ga == 2 ? 2.0 : 1.0) * (gc == 2 ? 2.0 : 1.0);
+      out[n++] = PairTerm{std::min(p.col[a], p.col[c]), std::max(p.col[a], p.col[c]),
+                          kinds[ga][gc], sym6(p.row[a], p.row[c]), coef};
     }
   return out;
 }
@@ -210,19 +255,26 @@ inline constexpr std::array<PairTerm, 55> kPairTerms = pair_terms(J);
 template <int J>
 inline constexpr AxisPattern kPattern = axis_pattern(J);
 
+/// The weights of the sensors on one axis, combined by kind (PairTerm), and their W r.
+struct AxisSums {
+  std::array<std::array<double, 6>, 6> m{};  // m[kind][sym6 entry]
+  std::array<Vec3, 3> wr{Vec3::Zero(), Vec3::Zero(), Vec3::Zero()};  // sum of (1, rho, 2 nu) W_i r_i
+};
+
 // Fold expressions over the constant tables: every index below is a compile-time constant,
-// so each term is one load-multiply-add at a fixed address.
+// so each term is one multiply-add (an add where coef is +-1) at a fixed address.
 template <int J, std::size_t... I>
-void add_pairs(const Mat3& w, const std::array<double, 10>& g, Mat15& t,
-               std::index_sequence<I...>) noexcept {
+void add_pairs(const AxisSums& m, Mat15& t, std::index_sequence<I...>) noexcept {
   ((t(kPairTerms<J>[I].lo, kPairTerms<J>[I].hi) +=
-    g[kPairTerms<J>[I].a] * g[kPairTerms<J>[I].c] * w(kPairTerms<J>[I].ra, kPairTerms<J>[I].rc)),
+    kPairTerms<J>[I].coef * m.m[static_cast<std::size_t>(kPairTerms<J>[I].kind)]
+                               [static_cast<std::size_t>(kPairTerms<J>[I].entry)]),
    ...);
 }
 template <int J, std::size_t... A>
-void add_rhs(const Vec3& wr, const std::array<double, 10>& g, Vec15& b,
-             std::index_sequence<A...>) noexcept {
-  ((b[kPattern<J>.col[A]] += g[A] * wr[kPattern<J>.row[A]]), ...);
+void add_rhs(const AxisSums& m, Vec15& b, std::index_sequence<A...>) noexcept {
+  ((b[kPattern<J>.col[A]] += kPattern<J>.sign[A] *
+                             m.wr[static_cast<std::size_t>(column_group(A))][kPattern<J>.row[A]]),
+   ...);
 }
 template <int J, std::size_t... A>
 void add_prediction(const Vec15& x, const std::array<double, 10>& g, Vec3& out,
@@ -238,49 +290,60 @@ Vec3 predict_on_axis(double rho, double nu, const Vec15& x) noexcept {
   return out;
 }
 
-/// A_i x: the model prediction of sensor i without a~.
-inline __attribute__((always_inline)) Vec3 predict(const Design& d, int i, const Vec15& x) noexcept {
-  if (i == 0) return x.head<3>();
-  const auto ui = static_cast<std::size_t>(i);
-  switch (sensor_axis(i)) {
-    case 0: return predict_on_axis<0>(d.rho[ui], d.nu[ui], x);
-    case 1: return predict_on_axis<1>(d.rho[ui], d.nu[ui], x);
-    default: return predict_on_axis<2>(d.rho[ui], d.nu[ui], x);
-  }
+/// A_i x, the model prediction of sensor i without a~, for every sensor: f(i, prediction) is
+/// called in sensor order, with the axis of each sensor known at compile time.
+template <typename F>
+inline __attribute__((always_inline)) void for_each_prediction(const Design& d, const Vec15& x,
+                                                                F&& f) noexcept {
+  f(0, Vec3(x.head<3>()));
+  const auto on_axis = [&](auto axis, int i) {
+    const auto ui = static_cast<std::size_t>(i);
+    f(i, predict_on_axis<decltype(axis)::value>(d.rho[ui], d.nu[ui], x));
+  };
+  using A0 = std::integral_constant<int, 0>;
+  using A1 = std::integral_constant<int, 1>;
+  using A2 = std::integral_constant<int, 2>;
+  on_axis(A0{}, fixed_sensor(0));
+  on_axis(A1{}, fixed_sensor(1));
+  on_axis(A2{}, fixed_sensor(2));
+  on_axis(A0{}, vibrating_sensor(0));
+  on_axis(A1{}, vibrating_sensor(1));
+  on_axis(A2{}, vibrating_sensor(2));
 }
 
 /// N = sum_i A_i^T W_i A_i and b = sum_i A_i^T W_i (y_i - a~_i) through the pattern:
-///   N(col_a, col_b) += g_a g_b W_i(row_a, row_b),  b(col_a) += g_a (W_i r_i)(row_a),
-/// 55 multiply-adds a sensor on one triangle, with the pattern known at compile time.
-/// Adds one sensor on axis J to the upper triangle of N and to b.
+///   N(col_a, col_c) += g_a g_c W_i(row_a, row_c),  b(col_a) += g_a (W_i r_i)(row_a).
+/// The two sensors on an axis share the pattern, so their weights are first combined by the
+/// product of column scales they enter with (AxisSums: 72 multiplies), and the 55 entries of
+/// the triangle are then added once per axis instead of once per sensor.
 template <int J>
-void accumulate_sensor(const Mat3& w, const Vec3& wr, double rho, double nu, Mat15& t,
-                       Vec15& b) noexcept {
-  const std::array<double, 10> g = column_scales(kPattern<J>, rho, nu);
-  add_rhs<J>(wr, g, b, std::make_index_sequence<10>{});
-  add_pairs<J>(w, g, t, std::make_index_sequence<55>{});
+void accumulate_axis(const Design& d, const Weights& wt, Mat15& t, Vec15& b) noexcept {
+  AxisSums m;
+  for (const int i : {fixed_sensor(J), vibrating_sensor(J)}) {
+    const auto ui = static_cast<std::size_t>(i);
+    const double rho = d.rho[ui], nu = d.nu[ui];
+    const std::array<double, 6> kappa{1.0, rho, rho * rho, nu, rho * nu, nu * nu};
+    for (std::size_t kind = 0; kind < 6; ++kind)
+      for (std::size_t e = 0; e < 6; ++e) m.m[kind][e] += kappa[kind] * wt.e[e][ui];
+    const Vec3 wr = wt.times(i, d.rhs.segment<3>(3 * i));
+    m.wr[0] += wr;
+    m.wr[1] += rho * wr;
+    m.wr[2] += (2.0 * nu) * wr;
+  }
+  add_rhs<J>(m, b, std::make_index_sequence<10>{});
+  add_pairs<J>(m, t, std::make_index_sequence<55>{});
 }
 
 /// Only N's upper triangle is formed: the elimination in reduce() reads nothing else.
 void accumulate(const Design& d, const Weights& wt, Mat15& n, Vec15& b) noexcept {
   n.setZero();
   b.setZero();
-  {
-    const Mat3& w = wt.w[0];
-    n.topLeftCorner<3, 3>() = w;
-    b.head<3>() = w.lazyProduct(d.rhs.head<3>());
-  }
-  for (int i = 1; i < kSensors; ++i) {
-    const auto ui = static_cast<std::size_t>(i);
-    const Mat3& w = wt.w[ui];
-    const Vec3 wr = w.lazyProduct(d.rhs.segment<3>(3 * i));
-    const int j = sensor_axis(i);
-    const double rho = d.rho[ui];
-    const double nu = d.nu[ui];
-    if (j == 0) accumulate_sensor<0>(w, wr, rho, nu, n, b);
-    else if (j == 1) accumulate_sensor<1>(w, wr, rho, nu, n, b);
-    else accumulate_sensor<2>(w, wr, rho, nu, n, b);
-  }
+  for (int a = 0; a < 3; ++a)
+    for (int c = a; c < 3; ++c) n(a, c) = wt.at(0, a, c);
+  b.head<3>() = wt.times(0, d.rhs.head<3>());
+  accumulate_axis<0>(d, wt, n, b);
+  accumulate_axis<1>(d, wt, n, b);
+  accumulate_axis<2>(d, wt, n, b);
 }
 
 // ---- the reduced problem in w ---------------------------------------------------------------
@@ -325,6 +388,18 @@ struct Reduced {
   bool ok{false};
 };
 
+/// The upper triangle of out = src - y z^T (y, z: N x 3), column by column on contiguous
+/// blocks of compile-time size, which vectorise: out(0..C, C) = src(0..C, C) - y(0..C, :) z(C, :)^T.
+/// out may be src.
+template <int C, int N, typename Out, typename Src, typename Y>
+void subtract_upper(Out&& out, const Src& src, const Y& y, const Y& z) noexcept {
+  if constexpr (C < N) {
+    out.template block<C + 1, 1>(0, C) =
+        src.template block<C + 1, 1>(0, C) - y.template topRows<C + 1>().lazyProduct(z.row(C).transpose());
+    subtract_upper<C + 1, N>(out, src, y, z);
+  }
+}
+
 void reduce(const Design& d, const Weights& wt, Reduced& red) noexcept {
   Vec15 b;
   accumulate(d, wt, red.n, b);
@@ -332,43 +407,39 @@ void reduce(const Design& d, const Weights& wt, Reduced& red) noexcept {
   // prior c ~ 0 keeps the algebra defined; q(w) then carries no sign information, as it must.
   red.n.diagonal().tail<3>().array() += 1e-12 * red.n.diagonal().maxCoeff();
   // Eliminate u = (f0, alpha) in two 3x3 steps with closed-form inverses (no blocked solvers
-  // on this path): first f0 from (alpha, v), then alpha from v.
+  // on this path): first f0 from (alpha, v), then alpha from v. Each step is a rank-3 update
+  // of an upper triangle (subtract_upper); N's lower triangle is never formed or read.
   const Mat3 ff_inv = sym_inverse(red.n.topLeftCorner<3, 3>());
-  const Eigen::Matrix<double, 3, 12> xf = ff_inv.lazyProduct(red.n.block<3, 12>(0, 3));
-  // n1 = N_rest - N_f,rest^T xf is symmetric: only its upper triangle is formed and read.
-  Eigen::Matrix<double, 12, 12> n1;
-  for (int c = 0; c < 12; ++c) {
-    for (int r = 0; r <= c; ++r) {
-      n1(r, c) = red.n(3 + r, 3 + c) - red.n.block<3, 1>(0, 3 + r).dot(xf.col(c));
-    }
-  }
-  const Eigen::Matrix<double, 3, 1> bf = ff_inv.lazyProduct(b.head<3>());
+  const Eigen::Matrix<double, 12, 3> nrf = red.n.block<3, 12>(0, 3).transpose();
+  const Eigen::Matrix<double, 12, 3> xf_t = nrf.lazyProduct(ff_inv);  // (N_ff^-1 N_f,rest)^T
+  // n1 = N_rest - N_f,rest^T xf, in place in N.
+  auto n1 = red.n.bottomRightCorner<12, 12>();
+  subtract_upper<0, 12>(n1, n1, nrf, xf_t);
+  const Vec3 bf = ff_inv.lazyProduct(b.head<3>());
   Eigen::Matrix<double, 12, 1> b1 = b.tail<12>();
-  b1.noalias() -= red.n.block<3, 12>(0, 3).transpose().lazyProduct(bf);
+  b1.noalias() -= nrf.lazyProduct(bf);
   red.aa_inv = sym_inverse(n1.topLeftCorner<3, 3>());
   const Mat3& aa_inv = red.aa_inv;
   if (!ff_inv.allFinite() || !aa_inv.allFinite()) {
     red.ok = false;
     return;
   }
-  const Eigen::Matrix<double, 3, 9> xa = aa_inv.lazyProduct(n1.topRightCorner<3, 9>());
+  const Eigen::Matrix<double, 9, 3> nva = n1.topRightCorner<3, 9>().transpose();
+  const Eigen::Matrix<double, 9, 3> xa_t = nva.lazyProduct(aa_inv);  // (N_aa^-1 N_av)^T
   const Vec3 ba = aa_inv.lazyProduct(b1.head<3>());
-  // S likewise symmetric. Non-finite entries need no check here: they make the Gauss-Newton
-  // Hessian fail its LDLT test (singular -> no rate), and the result is checked again.
-  for (int c = 0; c < 9; ++c) {
-    for (int r = 0; r <= c; ++r) {
-      red.s(r, c) = n1(3 + r, 3 + c) - n1.block<3, 1>(0, 3 + r).dot(xa.col(c));
-    }
-  }
+  // S likewise. Non-finite entries need no check here: they make the Gauss-Newton Hessian fail
+  // its LDLT test (singular -> no rate), and the result is checked again.
+  subtract_upper<0, 9>(red.s, n1.bottomRightCorner<9, 9>(), nva, xa_t);
   red.s.triangularView<Eigen::StrictlyLower>() = red.s.transpose();
   red.b = b1.tail<9>();
-  red.b.noalias() -= n1.topRightCorner<3, 9>().transpose().lazyProduct(ba);
+  red.b.noalias() -= nva.lazyProduct(ba);
   // Back-substitution maps for the profiled u(v) = x_u - x_uv v:
   //   alpha = ba - xa v,  f0 = bf - xf (alpha, v).
-  red.x_uv.bottomRows<3>() = xa;
+  red.x_uv.bottomRows<3>() = xa_t.transpose();
   red.x_u.tail<3>() = ba;
-  red.x_uv.topRows<3>() = xf.rightCols<9>() - xf.leftCols<3>().lazyProduct(xa);
-  red.x_u.head<3>() = bf - xf.leftCols<3>().lazyProduct(ba);
+  red.x_uv.topRows<3>() =
+      xf_t.bottomRows<9>().transpose() - xf_t.topRows<3>().transpose().lazyProduct(xa_t.transpose());
+  red.x_u.head<3>() = bf - xf_t.topRows<3>().transpose().lazyProduct(ba);
   red.ok = true;
 }
 
@@ -396,26 +467,50 @@ CostPair reduced_cost_pair(const Reduced& red, const Vec3& w) noexcept {
 
 struct WSolution {
   Vec3 w;
+  Vec3 w_lin{Vec3::Zero()};  // the last linearisation point (within the tolerance of w)
+  Mat3 h{Mat3::Zero()};      // G^T S G there: the information of w
   int iterations{0};
   bool converged{false};
   bool singular{false};
 };
 
+/// Newton on q(w) = v^T S v - 2 v^T b. With rho = S v - b, the gradient is 2 G^T rho and the
+/// Hessian 2 (G^T S G + E), where E = sum_m rho_m d2v_m/dw2 is constant in form because v is
+/// quadratic in w:
+///   E = [ -2 (rho1 + rho2)  rho3  rho4;  rho3  -2 (rho0 + rho2)  rho5;  rho4  rho5  -2 (rho0 + rho1) ].
+/// Newton converges quadratically where Gauss-Newton (E dropped) converges only linearly; where
+/// G^T S G + E is not positive definite (far from a minimum) the Gauss-Newton step is taken.
+/// Convergence: the step is below 1e-2 standard deviations (step^T H step < 1e-4, H = G^T S G
+/// the information of w), after which the quadratic rate leaves an error far below that.
+/// S v comes from S G: G w = (2 s, c) for v = (s, c) (s is homogeneous of degree 2), so
+/// S v = (S G w + S_c c) / 2.
 WSolution solve_rate(const Reduced& red, const Vec3& w0, int max_iterations) noexcept {
   WSolution sol{w0};
   for (int it = 0; it < max_iterations; ++it) {
-    const Mat93 sg = times_jacobian(red.s, sol.w);
-    const Mat3 h = jacobian_transpose_times(sg, sol.w);
-    const Vec3 grad = sg.transpose().lazyProduct(v_of(sol.w)) - jacobian_transpose_times(red.b, sol.w);
+    const Vec3 w = sol.w;
+    const Mat93 sg = times_jacobian(red.s, w);
+    const Mat3 h = jacobian_transpose_times(sg, w);
+    const Vec9 rho = 0.5 * (sg.lazyProduct(w) + red.s.rightCols<3>().lazyProduct(w)) - red.b;
+    const Vec3 grad = jacobian_transpose_times(rho, w);
+    Mat3 hn = h;
+    hn(0, 0) -= 2.0 * (rho[1] + rho[2]);
+    hn(1, 1) -= 2.0 * (rho[0] + rho[2]);
+    hn(2, 2) -= 2.0 * (rho[0] + rho[1]);
+    hn(0, 1) = hn(1, 0) = h(0, 1) + rho[3];
+    hn(0, 2) = hn(2, 0) = h(0, 2) + rho[4];
+    hn(1, 2) = hn(2, 1) = h(1, 2) + rho[5];
     const Ldlt3 ldlt(h);
     sol.iterations = it + 1;
+    sol.w_lin = w;
+    sol.h = h;
     if (!ldlt.ok()) {
       sol.singular = true;
       return sol;
     }
-    const Vec3 step = -ldlt.solve(grad);
-    sol.w += step;
-    if (step.dot(h.lazyProduct(step)) < 1e-12 * (1.0 + std::abs(sol.w.dot(h.lazyProduct(sol.w))))) {
+    const Ldlt3 newton(hn);
+    const Vec3 step = newton.ok() ? Vec3(-newton.solve(grad)) : Vec3(-ldlt.solve(grad));
+    sol.w = w + step;
+    if (step.dot(h.lazyProduct(step)) < 1e-4 + 1e-12 * std::abs(w.dot(h.lazyProduct(w)))) {
       sol.converged = true;
       return sol;
     }
@@ -467,33 +562,35 @@ Vec15 full_state(const Reduced& red, const Vec3& w) noexcept {
 
 void set_weights_at(Weights& wt, const Design& d, const Vec15& x, const SensorUncertainty& u,
                     const SensorKinematics& k) noexcept {
-  for (int i = 0; i < kSensors; ++i) {
-    const Vec3 f = predict(d, i, x) + k.a_rel[static_cast<std::size_t>(i)];
-    wt.w[static_cast<std::size_t>(i)] = weight_at(u, f);
-  }
+  Forces f;
+  for_each_prediction(d, x, [&](int i, const Vec3& ax) {
+    f.set(i, ax + k.a_rel[static_cast<std::size_t>(i)]);
+  });
+  set_weights(wt, u, f);
 }
 
 double chi_square(const Design& d, const Weights& wt, const Vec15& x) noexcept {
   double chi2 = 0.0;
-  for (int i = 0; i < kSensors; ++i) {
-    const Vec3 r = d.rhs.segment<3>(3 * i) - predict(d, i, x);
-    chi2 += r.dot(wt.w[static_cast<std::size_t>(i)].lazyProduct(r));
-  }
+  for_each_prediction(d, x, [&](int i, const Vec3& ax) {
+    const Vec3 r = d.rhs.segment<3>(3 * i) - ax;
+    chi2 += r.dot(wt.times(i, r));
+  });
   return chi2;
 }
 
-/// (w, alpha) covariance at the solution from the reduced problem. Marginalising f0 and alpha
+/// (w, alpha) covariance from the reduced problem at the last linearisation point of
+/// solve_rate (within 0.01 standard deviations of the solution, so the matrix differs from the
+/// one at the solution by a relative 1e-2 sigma / |w|, 1e-5 here). Marginalising f0 and alpha
 /// from the information J^T N J (J = diag(I6, G), G = dv/dw) leaves G^T S G for w, so
 ///   cov_ww = (G^T S G)^-1,
 /// and the profiled alpha = ba - xa v(w) gives
 ///   cov_aw = -xa G cov_ww,  cov_aa = aa_inv + xa G cov_ww G^T xa^T,
 /// algebraically identical to inverting the 9x9 information (rate_covariance below, which the
 /// Cramer-Rao bound uses), at a fraction of the cost.
-Mat6 reduced_covariance(const Reduced& red, const Vec3& w) noexcept {
-  const Mat3 h = jacobian_transpose_times(times_jacobian(red.s, w), w);
-  const Mat3 cov_ww = sym_inverse(h);
+Mat6 reduced_covariance(const Reduced& red, const WSolution& sol) noexcept {
+  const Mat3 cov_ww = sym_inverse(sol.h);
   const Eigen::Matrix<double, 9, 3> xa_t = red.x_uv.bottomRows<3>().transpose();
-  const Mat3 xg = jacobian_transpose_times(xa_t, w).transpose();
+  const Mat3 xg = jacobian_transpose_times(xa_t, sol.w_lin).transpose();
   const Mat3 cov_aw = -xg * cov_ww;
   Mat6 out;
   out.topLeftCorner<3, 3>() = cov_ww;
@@ -549,10 +646,11 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
     set_weights_at(wt, d, xp, o.sensor, k);
     weights_from_model = true;
   } else if (error_aware) {
-    for (std::size_t i = 0; i < kSensors; ++i)
-      wt.w[i] = weight_at(o.sensor, sensor_of(s.y, static_cast<int>(i)));
+    Forces f;
+    for (int i = 0; i < kSensors; ++i) f.set(i, sensor_of(s.y, i));
+    set_weights(wt, o.sensor, f);
   } else {
-    wt.w.fill(Mat3::Identity() / o.sensor.white_variance());
+    wt.set_isotropic(1.0 / o.sensor.white_variance());
   }
 
   Reduced red;
@@ -563,12 +661,13 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
     if (pass > 0) set_weights_at(wt, d, full_state(red, sol.w), o.sensor, k);
     reduce(d, wt, red);
     if (!red.ok) return detail::invalid_estimate(s.t, kFlagIllConditioned | kFlagNoRate);
-    // Start from the previous pass, or from the recent fit that gave the weights (one or two
-    // Gauss-Newton steps away), or from the direct solution of the linear stage.
+    // Start from the previous pass, else from the direct solution of this sample's linear
+    // stage. (The previous sample's fit is a worse start: its distance to this optimum holds
+    // both samples' noise, and it takes 3 Newton iterations where this takes 2.)
     const Vec3 w_start = pass > 0 ? sol.w : starting_rate(red, k, s.y);
     sol = solve_rate(red, w_start, o.max_iterations);
     cost = reduced_cost_pair(red, sol.w);
-    // Gauss-Newton may settle in the mirrored basin when the start was signed wrongly.
+    // Newton may settle in the mirrored basin when the start was signed wrongly.
     if (cost.minus < cost.plus) {
       const WSolution alt = solve_rate(red, -sol.w, o.max_iterations);
       const CostPair alt_cost = reduced_cost_pair(red, alt.w);
@@ -595,7 +694,7 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
   if (!sol.converged) flags |= kFlagNotConverged;
   if (e.chi2 > o.poor_fit_ratio * e.dof) flags |= kFlagPoorFit;
 
-  e.cov = reduced_covariance(red, sol.w);
+  e.cov = reduced_covariance(red, sol);
   if (!e.cov.allFinite() || !e.w.allFinite() || !e.alpha.allFinite()) {
     return detail::invalid_estimate(s.t, flags | kFlagIllConditioned | kFlagNoRate);
   }

@@ -43,7 +43,7 @@ struct ClusterSample {
 
 struct EstimatorOptions {
   SensorUncertainty sensor;            // what the weights and covariances assume
-  int max_iterations{8};               // Gauss-Newton limit (ML/GLS)
+  int max_iterations{8};               // Newton iteration limit (ML/GLS)
   /// GLS: how many times the weights are re-evaluated at the fitted model h(theta) after the
   /// first pass, which weights at the measurements. Weights taken from the measurements are
   /// correlated with their own errors and bias the spin rate (-0.09 rad/s at the paper's error
