@@ -93,12 +93,27 @@ Estimate Fuser::fuse(std::span<const Estimate> estimates, std::span<bool> reject
   } else {
     Mat6 info_sum = Mat6::Zero();
     Vec6 b = Vec6::Zero();
-    for (int i = 0; i < m; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      const Mat6& c = estimates[static_cast<std::size_t>(index_[ui])].cov;
-      info_[ui] = detail::inverse_spd6(c);
-      info_sum += info_[ui];
-      b += info_[ui] * x_[ui];
+    // The inverses four at a time (independent chains in flight), then the sums.
+    constexpr std::size_t kBatch = 4;
+    int n = 0;
+    for (; n + static_cast<int>(kBatch) <= m; n += static_cast<int>(kBatch)) {
+      const Mat6* in[kBatch];
+      Mat6* out_info[kBatch];
+      for (std::size_t l = 0; l < kBatch; ++l) {
+        const auto ul = static_cast<std::size_t>(n) + l;
+        in[l] = &estimates[static_cast<std::size_t>(index_[ul])].cov;
+        out_info[l] = &info_[ul];
+      }
+      detail::inverse_spd6_batch<kBatch>(in, out_info);
+    }
+    for (; n < m; ++n) {
+      const auto ui = static_cast<std::size_t>(n);
+      info_[ui] = detail::inverse_spd6(estimates[static_cast<std::size_t>(index_[ui])].cov);
+    }
+    for (int k = 0; k < m; ++k) {
+      const auto uk = static_cast<std::size_t>(k);
+      info_sum += info_[uk];
+      b.noalias() += info_[uk] * x_[uk];
     }
     cov = detail::inverse_spd6(info_sum);
     x = cov * b;

@@ -9,6 +9,7 @@
 #include <Eigen/Cholesky>
 
 #include <cmath>
+#include <cstddef>
 
 namespace gyroless::detail {
 
@@ -64,21 +65,86 @@ Eigen::Matrix<double, Rows, Rows> propagate(const Eigen::Matrix<double, Rows, kC
 
 /// Inverse of a symmetric positive-definite 6x6 matrix by 3x3 blocks with closed-form 3x3
 /// inverses (several times cheaper than a general 6x6 solve at this size).
+/// Inverses of N symmetric positive-definite 6x6 matrices (in[l] -> out[l]; out may be in),
+/// blockwise with 3x3 cofactor inverses and the Schur complement of the top-left block:
+///   A^-1, S = D - B^T A^-1 B, [[A^-1 + A^-1 B S^-1 B^T A^-1, -A^-1 B S^-1], [., S^-1]].
+/// Only the upper triangles of the inputs are read. Every step is a loop over the N lanes,
+/// which the compiler vectorises, and which keeps N independent dependency chains (two
+/// divisions deep) in flight: the fusion inverts one covariance per cluster.
+template <std::size_t N>
+void inverse_spd6_batch(const Mat6* const* in, Mat6* const* out) noexcept {
+  constexpr std::size_t kSym[3][3] = {{0, 3, 4}, {3, 1, 5}, {4, 5, 2}};  // (00, 11, 22, 01, 02, 12)
+  constexpr std::size_t kRow[6] = {0, 1, 2, 0, 0, 1};
+  constexpr std::size_t kCol[6] = {0, 1, 2, 1, 2, 2};
+  const auto idx = [](std::size_t k) noexcept { return static_cast<Eigen::Index>(k); };
+  double a[6][N], b[9][N], d[6][N];
+  for (std::size_t l = 0; l < N; ++l) {
+    const Mat6& m = *in[l];
+    for (std::size_t e = 0; e < 6; ++e) {
+      a[e][l] = m(idx(kRow[e]), idx(kCol[e]));
+      d[e][l] = m(idx(3 + kRow[e]), idx(3 + kCol[e]));
+    }
+    for (std::size_t r = 0; r < 3; ++r)
+      for (std::size_t c = 0; c < 3; ++c) b[3 * r + c][l] = m(idx(r), idx(3 + c));
+  }
+  const auto sym_inverse = [](const double (&m)[6][N], double (&o)[6][N]) noexcept {
+    for (std::size_t l = 0; l < N; ++l) {
+      const double m00 = m[0][l], m11 = m[1][l], m22 = m[2][l];
+      const double m01 = m[3][l], m02 = m[4][l], m12 = m[5][l];
+      const double c00 = m11 * m22 - m12 * m12, c01 = m02 * m12 - m01 * m22;
+      const double c02 = m01 * m12 - m02 * m11, c11 = m00 * m22 - m02 * m02;
+      const double c12 = m01 * m02 - m00 * m12, c22 = m00 * m11 - m01 * m01;
+      const double inv_det = 1.0 / (m00 * c00 + m01 * c01 + m02 * c02);
+      o[0][l] = c00 * inv_det;
+      o[1][l] = c11 * inv_det;
+      o[2][l] = c22 * inv_det;
+      o[3][l] = c01 * inv_det;
+      o[4][l] = c02 * inv_det;
+      o[5][l] = c12 * inv_det;
+    }
+  };
+  double a_inv[6][N], ab[9][N], schur[6][N], s_inv[6][N], off[9][N], top[6][N];
+  sym_inverse(a, a_inv);
+  for (std::size_t r = 0; r < 3; ++r)  // ab = A^-1 B
+    for (std::size_t c = 0; c < 3; ++c)
+      for (std::size_t l = 0; l < N; ++l)
+        ab[3 * r + c][l] = a_inv[kSym[r][0]][l] * b[c][l] + a_inv[kSym[r][1]][l] * b[3 + c][l] +
+                           a_inv[kSym[r][2]][l] * b[6 + c][l];
+  for (std::size_t e = 0; e < 6; ++e)  // S = D - B^T ab
+    for (std::size_t l = 0; l < N; ++l)
+      schur[e][l] = d[e][l] - (b[kRow[e]][l] * ab[kCol[e]][l] + b[3 + kRow[e]][l] * ab[3 + kCol[e]][l] +
+                               b[6 + kRow[e]][l] * ab[6 + kCol[e]][l]);
+  sym_inverse(schur, s_inv);
+  for (std::size_t r = 0; r < 3; ++r)  // off = -ab S^-1
+    for (std::size_t c = 0; c < 3; ++c)
+      for (std::size_t l = 0; l < N; ++l)
+        off[3 * r + c][l] = -(ab[3 * r][l] * s_inv[kSym[0][c]][l] + ab[3 * r + 1][l] * s_inv[kSym[1][c]][l] +
+                              ab[3 * r + 2][l] * s_inv[kSym[2][c]][l]);
+  for (std::size_t e = 0; e < 6; ++e)  // top = A^-1 - off ab^T
+    for (std::size_t l = 0; l < N; ++l)
+      top[e][l] = a_inv[e][l] - (off[3 * kRow[e]][l] * ab[3 * kCol[e]][l] +
+                                 off[3 * kRow[e] + 1][l] * ab[3 * kCol[e] + 1][l] +
+                                 off[3 * kRow[e] + 2][l] * ab[3 * kCol[e] + 2][l]);
+  for (std::size_t l = 0; l < N; ++l) {
+    Mat6& o = *out[l];
+    for (std::size_t r = 0; r < 3; ++r)
+      for (std::size_t c = 0; c < 3; ++c) {
+        o(idx(r), idx(c)) = top[kSym[r][c]][l];
+        o(idx(3 + r), idx(3 + c)) = s_inv[kSym[r][c]][l];
+        o(idx(r), idx(3 + c)) = off[3 * r + c][l];
+        o(idx(3 + c), idx(r)) = off[3 * r + c][l];
+      }
+  }
+}
+
 inline Mat6 inverse_spd6(const Mat6& m) noexcept {
-  const Mat3 a_inv = m.topLeftCorner<3, 3>().inverse();
-  const Mat3 b = m.topRightCorner<3, 3>();
-  const Mat3 ab = a_inv * b;
-  const Mat3 s_inv = (m.bottomRightCorner<3, 3>() - b.transpose() * ab).inverse();
-  const Mat3 off = -ab * s_inv;
   Mat6 out;
-  out.topLeftCorner<3, 3>() = a_inv - off * ab.transpose();
-  out.topRightCorner<3, 3>() = off;
-  out.bottomLeftCorner<3, 3>() = off.transpose();
-  out.bottomRightCorner<3, 3>() = s_inv;
+  const Mat6* in = &m;
+  Mat6* o = &out;
+  inverse_spd6_batch<1>(&in, &o);
   return out;
 }
 
-/// Quality from flags: invalid beats degraded beats good.
 inline Quality quality_from_flags(std::uint32_t flags) noexcept {
   constexpr std::uint32_t invalid = kFlagInvalidInput | kFlagNoRate | kFlagWarmingUp;
   constexpr std::uint32_t degraded = kFlagSignAmbiguous | kFlagSignFromHint | kFlagOffPhaseLock |

@@ -1,6 +1,9 @@
 #include "gyroless/estimator/fusion.hpp"
 #include "gyroless/estimator/estimator.hpp"
 #include "test_support.hpp"
+#include "../src/internal.hpp"
+
+#include <Eigen/Eigenvalues>
 
 #include <gtest/gtest.h>
 
@@ -112,6 +115,43 @@ TEST(Fusion, AlignsSignAmbiguousClustersAndKeepsTheFlag) {
   EXPECT_LT((f.w - a.w).norm(), 1e-12);
   EXPECT_TRUE(f.flags & kFlagSignAmbiguous);
   EXPECT_EQ(f.quality, Quality::kDegraded);
+}
+
+// The fusion's batched blockwise inverse against the definition, on covariances shaped like
+// the estimators' (rate sigmas ~0.1 rad/s, acceleration sigmas ~10 rad/s^2, correlated), with
+// condition numbers up to ~1e8. A backward-stable inverse leaves |X M - I| ~ kappa(M) eps.
+TEST(Fusion, BatchedCovarianceInverseIsAnInverse) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::array<Mat6, 9> m;
+  for (std::size_t k = 0; k < m.size(); ++k) {
+    Mat6 a;
+    for (Eigen::Index i = 0; i < 36; ++i) a(i) = n01(rng);
+    Vec6 scale;
+    scale << 0.1, 0.1, 0.1, 10.0, 10.0, 10.0;
+    scale *= std::pow(10.0, static_cast<double>(k % 3));
+    const Mat6 corr = a * a.transpose() + (k < 6 ? 1e-6 : 1.0) * Mat6::Identity();
+    m[k] = scale.asDiagonal() * corr * scale.asDiagonal();
+  }
+  std::array<Mat6, 9> inv;
+  // Eight in two batches of four, the ninth alone (the fuser's tail).
+  for (std::size_t start = 0; start < 8; start += 4) {
+    const Mat6* in[4];
+    Mat6* out[4];
+    for (std::size_t l = 0; l < 4; ++l) {
+      in[l] = &m[start + l];
+      out[l] = &inv[start + l];
+    }
+    detail::inverse_spd6_batch<4>(in, out);
+  }
+  inv[8] = detail::inverse_spd6(m[8]);
+  for (std::size_t k = 0; k < m.size(); ++k) {
+    const Eigen::SelfAdjointEigenSolver<Mat6> eig(m[k]);
+    const double kappa = eig.eigenvalues().maxCoeff() / eig.eigenvalues().minCoeff();
+    const Mat6 d = inv[k] * m[k] - Mat6::Identity();
+    EXPECT_LT(d.cwiseAbs().maxCoeff(), 100.0 * kappa * 2.2e-16) << "matrix " << k << ", kappa " << kappa;
+    EXPECT_EQ(inv[k], inv[k].transpose()) << "matrix " << k;
+  }
 }
 
 TEST(Fusion, NoUsableClusterGivesAnInvalidEstimate) {
