@@ -15,7 +15,10 @@ gyroless_target_defaults(gyroless_daemon)
 # label sets the CI runs: ctest -L bench).
 add_executable(gyrolessd_e2e_bench bench/e2e_bench.cpp)
 gyroless_target_defaults(gyrolessd_e2e_bench)
-target_link_libraries(gyrolessd_e2e_bench PRIVATE gyroless::socketcan gyroless::config)
+target_link_libraries(gyrolessd_e2e_bench PRIVATE gyroless::socketcan gyroless::config CLI11::CLI11)
+# GCC 12 at -O2 reports a false -Wnull-dereference inside CLI11's header-only code (as for
+# gyrolessd.cpp below); silence that one warning for this file.
+set_source_files_properties(bench/e2e_bench.cpp PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
 add_dependencies(gyrolessd_e2e_bench gyrolessd)
 if(GYROLESS_BUILD_TESTS AND NOT GYROLESS_SANITIZE)
   add_test(NAME daemon_e2e_bench_smoke
@@ -61,7 +64,10 @@ if(GYROLESS_BUILD_TESTS)
   # Each script boots the guest once and runs several scenarios (docs/daemon.md, "Tests").
   add_executable(gyrolessd_capture_check tests/capture_check.cpp)
   gyroless_target_defaults(gyrolessd_capture_check)
-  target_link_libraries(gyrolessd_capture_check PRIVATE gyroless::can)
+  target_link_libraries(gyrolessd_capture_check PRIVATE gyroless::can CLI11::CLI11)
+  # GCC 12's false -Wnull-dereference inside CLI11's headers (as for gyrolessd.cpp).
+  set_source_files_properties(tests/capture_check.cpp
+                              PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
   if(NOT GYROLESS_SANITIZE)  # the daemon's C++ is under ASan in the unit tests already
     foreach(t live_flight live_faults live_signals)
       add_test(NAME daemon_${t}

@@ -20,6 +20,8 @@
 #include "gyroless/core/cluster.hpp"
 #include "gyroless/socketcan/socket.hpp"
 
+#include <CLI/CLI.hpp>
+
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -37,8 +39,8 @@
 #include <cstring>
 #include <fstream>
 #include <map>
-#include <sstream>
 #include <string>
+#include <variant>
 #include <vector>
 
 namespace {
@@ -52,37 +54,71 @@ struct Args {
   double seconds = 3.0;
 };
 
-[[noreturn]] void usage(const char* why) {
-  std::fprintf(stderr,
-               "e2e_bench: %s\nusage: gyrolessd_e2e_bench --daemon GYROLESSD [--iface IF] "
-               "[--clusters N] [--method M] [--rates R1,R2,...] [--seconds S] [--work DIR]\n",
-               why);
-  std::exit(2);
+/// Finite values of type T above zero (CLI11's PositiveNumber would print its upper bound,
+/// 1.8e308, in full in its message, and let inf through).
+template <typename T>
+CLI::Validator positive(const char* what) {
+  return CLI::Validator(
+      [what](std::string& v) {
+        T x{};
+        const bool ok = CLI::detail::lexical_cast(v, x) && x > T{0} &&
+                        std::isfinite(static_cast<double>(x));
+        return ok ? std::string{} : "value " + v + " is not a positive " + what;
+      },
+      "POSITIVE");
 }
 
-Args parse(int argc, char** argv) {
+/// The command line as Args or, when there is nothing to run, the exit status: 0 after
+/// --help, 2 after a usage error (CLI11's message printed to stderr).
+std::variant<Args, int> parse(int argc, char** argv) {
   Args a;
-  for (int i = 1; i < argc; ++i) {
-    const std::string o = argv[i];
-    const auto val = [&]() -> std::string {
-      if (i + 1 >= argc) usage(("missing value for " + o).c_str());
-      return argv[++i];
-    };
-    if (o == "--daemon") a.daemon = val();
-    else if (o == "--iface") a.iface = val();
-    else if (o == "--method") a.method = val();
-    else if (o == "--work") a.work = val();
-    else if (o == "--clusters") a.clusters = std::atoi(val().c_str());
-    else if (o == "--seconds") a.seconds = std::atof(val().c_str());
-    else if (o == "--rates") {
-      a.rates.clear();
-      std::stringstream ss(val());
-      std::string r;
-      while (std::getline(ss, r, ',')) a.rates.push_back(std::atoi(r.c_str()));
-    } else usage(("unknown option " + o).c_str());
+  CLI::App app{"gyrolessd_e2e_bench: end-to-end benchmark of gyrolessd on a real (v)CAN "
+               "interface (docs/daemon.md, \"Benchmark\"). Writes a configuration with N "
+               "clusters, starts the daemon on it, sends sample frames of a rigid body in "
+               "constant rotation at each input rate and reports sets sent / outputs received, "
+               "the daemon's CPU time per frame and latency p50 / p99.",
+               "gyrolessd_e2e_bench"};
+  app.footer("Exit status: 0 when it ran (whatever the figures), 1 when the daemon died, 2 on "
+             "bad usage or when the interface cannot be opened.");
+  app.add_option("--daemon", a.daemon, "The gyrolessd binary to start")
+      ->required()
+      ->check(CLI::ExistingFile)
+      ->type_name("GYROLESSD");
+  app.add_option("--iface", a.iface,
+                 "CAN interface the samples are sent on and the rate-state frames read from")
+      ->capture_default_str()
+      ->type_name("IF");
+  app.add_option("--clusters", a.clusters,
+                 "Clusters in the generated configuration (sample frames per set)")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str()
+      ->type_name("N");
+  app.add_option("--method", a.method, "Estimator method of the generated configuration")
+      ->check(CLI::IsMember({"fixed-only", "merhav", "closed-form", "ml", "gls"}))
+      ->capture_default_str()
+      ->type_name("M");
+  app.add_option("--rates", a.rates,
+                 "Input rates to run one after the other, in sample frames per second over "
+                 "all clusters together, comma-separated positive integers")
+      ->delimiter(',')
+      ->check(positive<int>("integer"))
+      ->capture_default_str()
+      ->type_name("R1,R2,...");
+  app.add_option("--seconds", a.seconds, "Sending time per rate, in seconds (> 0)")
+      ->check(positive<double>("number"))
+      ->capture_default_str()
+      ->type_name("S");
+  app.add_option("--work", a.work,
+                 "Existing directory for the generated e2e_bench.toml and the daemon's log "
+                 "e2e_bench_daemon.txt")
+      ->check(CLI::ExistingDirectory)
+      ->capture_default_str()
+      ->type_name("DIR");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;  // prints the help or the error
   }
-  if (a.daemon.empty()) usage("--daemon is required");
-  if (a.clusters < 1 || a.clusters > 64) usage("--clusters must be 1..64");
   return a;
 }
 
@@ -162,10 +198,7 @@ double percentile(std::vector<double> v, double q) {
   return v[i];
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  const Args a = parse(argc, argv);
+int run(const Args& a) {
   const std::string cfg_path = a.work + "/e2e_bench.toml";
   const std::string log_path = a.work + "/e2e_bench_daemon.txt";
   std::ofstream(cfg_path) << config_text(a);
@@ -270,4 +303,12 @@ int main(int argc, char** argv) {
   const bool clean = WIFEXITED(status) && WEXITSTATUS(status) == 0;
   std::printf("gyrolessd exit: %s (log: %s)\n", clean ? "0" : "abnormal", log_path.c_str());
   return clean ? 0 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const auto parsed = parse(argc, argv);
+  if (const int* status = std::get_if<int>(&parsed)) return *status;
+  return run(std::get<Args>(parsed));
 }

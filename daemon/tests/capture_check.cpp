@@ -17,17 +17,23 @@
 #include "gyroless/can/ids.hpp"
 #include "gyroless/can/output.hpp"
 
+#include <CLI/CLI.hpp>
+
 #include <array>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <map>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <system_error>
+#include <variant>
 #include <vector>
 
 namespace {
@@ -52,48 +58,141 @@ struct Args {
   std::vector<Fused> fused;  // --expect-fused FROM:TO:N
 };
 
-[[noreturn]] void usage(const char* why) {
-  std::fprintf(stderr,
-               "capture_check: %s\nusage: gyrolessd_capture_check --capture LOG --truth "
-               "truth.csv [--reference REF.log] [--node-id N] [--k K] [--min-coverage F] "
-               "[--ref-tol SIGMAS] [--min-estimates N] [--min-degraded N] [--max-degraded N] "
-               "[--expect-stopping] [--allow-gaps] [--expect-fused FROM_S:TO_S:N]... "
-               "[--rates-out RATES.csv]\n",
-               why);
-  std::exit(2);
+/// One --expect-fused value FROM_S:TO_S:N into f: an empty string when it is well formed,
+/// else what is wrong with it, naming the value (CLI11 prefixes the option name).
+std::string parse_fused(const std::string& text, Args::Fused& f) {
+  const std::string bad = "value " + text + ": ";
+  std::array<std::string, 3> field;
+  std::size_t n = 0, start = 0;
+  for (;;) {
+    const std::size_t colon = text.find(':', start);
+    if (n == field.size()) return bad + "wants FROM_S:TO_S:N (three fields separated by ':')";
+    field[n++] = text.substr(start, colon == std::string::npos ? colon : colon - start);
+    if (colon == std::string::npos) break;
+    start = colon + 1;
+  }
+  if (n != field.size()) return bad + "wants FROM_S:TO_S:N (three fields separated by ':')";
+  const auto number = [](const std::string& x, auto& v) {
+    const char* end = x.data() + x.size();
+    const auto r = std::from_chars(x.data(), end, v);
+    return !x.empty() && r.ec == std::errc() && r.ptr == end;
+  };
+  if (!number(field[0], f.from) || !number(field[1], f.to) || !std::isfinite(f.from) ||
+      !std::isfinite(f.to)) {
+    return bad + "FROM_S and TO_S must be numbers of seconds";
+  }
+  if (f.from < 0.0 || f.to <= f.from) return bad + "needs 0 <= FROM_S < TO_S";
+  if (!number(field[2], f.clusters) || f.clusters < 0 || f.clusters > 255) {
+    return bad + "N must be an integer count of clusters, 0..255";
+  }
+  return {};
 }
 
-Args parse(int argc, char** argv) {
+/// Finite numbers in [lo, hi], or (lo, hi] when lo_open, with a readable message (CLI11's
+/// PositiveNumber and NonNegativeNumber print their upper bound, 1.8e308, in full, and its
+/// Range lets nan through).
+CLI::Validator number_in(double lo, double hi, bool lo_open, const std::string& what) {
+  return CLI::Validator(
+      [=](std::string& v) {
+        double x = 0.0;
+        const bool ok = CLI::detail::lexical_cast(v, x) && std::isfinite(x) &&
+                        (lo_open ? x > lo : x >= lo) && x <= hi;
+        return ok ? std::string{} : "value " + v + " is not " + what;
+      },
+      "");
+}
+
+/// The command line as Args or, when there is nothing to run, the exit status: 0 after
+/// --help, 2 after a usage error (CLI11's message printed to stderr).
+std::variant<Args, int> parse(int argc, char** argv) {
+  constexpr double kMax = std::numeric_limits<double>::max();
   Args a;
-  for (int i = 1; i < argc; ++i) {
-    const std::string o = argv[i];
-    const auto val = [&]() -> std::string {
-      if (i + 1 >= argc) usage(("missing value for " + o).c_str());
-      return argv[++i];
-    };
-    if (o == "--capture") a.capture = val();
-    else if (o == "--truth") a.truth = val();
-    else if (o == "--reference") a.reference = val();
-    else if (o == "--rates-out") a.rates_out = val();
-    else if (o == "--node-id") a.node = std::atoi(val().c_str());
-    else if (o == "--k") a.k = std::atof(val().c_str());
-    else if (o == "--min-coverage") a.min_coverage = std::atof(val().c_str());
-    else if (o == "--ref-tol") a.ref_tol = std::atof(val().c_str());
-    else if (o == "--min-estimates") a.min_estimates = std::atol(val().c_str());
-    else if (o == "--min-degraded") a.min_degraded = std::atol(val().c_str());
-    else if (o == "--max-degraded") a.max_degraded = std::atol(val().c_str());
-    else if (o == "--expect-stopping") a.expect_stopping = true;
-    else if (o == "--allow-gaps") a.allow_gaps = true;
-    else if (o == "--expect-fused") {
-      Args::Fused f{};
-      if (std::sscanf(val().c_str(), "%lf:%lf:%d", &f.from, &f.to, &f.clusters) != 3) {
-        usage("--expect-fused wants FROM_S:TO_S:CLUSTERS");
-      }
-      a.fused.push_back(f);
-    }
-    else usage(("unknown option " + o).c_str());
+  CLI::App app{"gyrolessd_capture_check: decodes the rate-state and health frames of a live "
+               "gyrolessd captured with `candump -L` and checks them against truth.csv, "
+               "optionally against a reference output log, and the counts below "
+               "(docs/daemon.md, \"Tests\"). Prints one summary line.",
+               "gyrolessd_capture_check"};
+  app.footer("Exit status: 0 when every check passes, 1 when one fails, 2 on bad usage or "
+             "unreadable input.");
+  app.add_option("--capture", a.capture, "The captured output frames (candump -L log)")
+      ->required()
+      ->check(CLI::ExistingFile)
+      ->type_name("LOG");
+  app.add_option("--truth", a.truth, "The simulation's truth.csv (t,p,q,r,pdot,qdot,rdot)")
+      ->required()
+      ->check(CLI::ExistingFile)
+      ->type_name("truth.csv");
+  app.add_option("--reference", a.reference,
+                 "Reference output log (gyrolessd --replay ... --output REF.log): every "
+                 "complete live estimate at a sample time found there must agree within "
+                 "--ref-tol sigma, and at least one must be found")
+      ->check(CLI::ExistingFile)
+      ->type_name("REF.log");
+  app.add_option("--node-id", a.node,
+                 "The daemon's node id (1..255), whose rate-state and health frames are decoded")
+      ->check(CLI::Range(1, 255).description(""))
+      ->capture_default_str()
+      ->type_name("N");
+  app.add_option("--k", a.k,
+                 "An estimate is within the truth when |estimate - truth| <= K of its own "
+                 "sigma (> 0)")
+      ->check(number_in(0.0, kMax, true, "a number > 0"))
+      ->capture_default_str()
+      ->type_name("K");
+  app.add_option("--min-coverage", a.min_coverage,
+                 "Fraction of the complete estimates per axis that must be within K sigma "
+                 "(0..1)")
+      ->check(number_in(0.0, 1.0, false, "a fraction in [0, 1]"))
+      ->capture_default_str()
+      ->type_name("F");
+  app.add_option("--ref-tol", a.ref_tol,
+                 "Largest allowed live vs reference difference, in sigmas (> 0; with "
+                 "--reference)")
+      ->check(number_in(0.0, kMax, true, "a number > 0"))
+      ->capture_default_str()
+      ->type_name("SIGMAS");
+  app.add_option("--min-estimates", a.min_estimates, "Fewest rate-state frames expected (>= 0)")
+      ->check(number_in(0.0, kMax, false, "a count >= 0"))
+      ->capture_default_str()
+      ->type_name("N");
+  app.add_option("--min-degraded", a.min_degraded, "Fewest degraded estimates expected (>= 0)")
+      ->check(number_in(0.0, kMax, false, "a count >= 0"))
+      ->capture_default_str()
+      ->type_name("N");
+  app.add_option("--max-degraded", a.max_degraded,
+                 "Most degraded estimates allowed (>= -1; -1: no limit)")
+      ->check(number_in(-1.0, kMax, false, "a count >= -1"))
+      ->capture_default_str()
+      ->type_name("N");
+  app.add_flag("--expect-stopping", a.expect_stopping,
+               "The last health frame must say \"stopping\"");
+  app.add_flag("--allow-gaps", a.allow_gaps,
+               "Allow the rate-state counter to skip or repeat (lost frames)");
+  std::vector<std::string> fused;
+  app.add_option("--expect-fused", fused,
+                 "Every estimate with a sample time in [FROM_S, TO_S) s must have fused "
+                 "exactly N clusters; repeatable")
+      ->check(CLI::Validator(
+          [](std::string& v) {
+            Args::Fused f{};
+            return parse_fused(v, f);
+          },
+          ""))
+      ->expected(1)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll)
+      ->type_name("FROM_S:TO_S:N");
+  app.add_option("--rates-out", a.rates_out, "Also write the decoded estimates as RATES.csv")
+      ->type_name("RATES.csv");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;  // prints the help or the error
   }
-  if (a.capture.empty() || a.truth.empty()) usage("--capture and --truth are required");
+  for (const std::string& v : fused) {
+    Args::Fused f{};
+    (void)parse_fused(v, f);  // validated above
+    a.fused.push_back(f);
+  }
   return a;
 }
 
@@ -178,10 +277,7 @@ std::array<double, 6> sigmas(const RateState& s) {
           s.alpha_sigma[0], s.alpha_sigma[1], s.alpha_sigma[2]};
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  const Args a = parse(argc, argv);
+int check(const Args& a) {
   const Decoded d = decode(a.capture, a.node);
   const auto truth = read_truth(a.truth);
   std::map<std::uint32_t, RateState> ref;
@@ -326,4 +422,12 @@ int main(int argc, char** argv) {
               d.bad_lines, d.bad_frames);
   if (!ok) std::printf("%s", why.c_str());
   return ok ? 0 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const auto parsed = parse(argc, argv);
+  if (const int* status = std::get_if<int>(&parsed)) return *status;
+  return check(std::get<Args>(parsed));
 }
