@@ -24,6 +24,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cerrno>
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -297,6 +298,11 @@ int check(const Args& a) {
   long ref_matched = 0;
   double ref_worst = 0.0;
   std::FILE* csv = a.rates_out.empty() ? nullptr : std::fopen(a.rates_out.c_str(), "w");
+  if (!a.rates_out.empty() && csv == nullptr) {
+    std::fprintf(stderr, "capture_check: --rates-out %s: %s\n", a.rates_out.c_str(),
+                 std::strerror(errno));
+    return 2;
+  }
   if (csv != nullptr) {
     std::fprintf(csv, "t,p,q,r,pdot,qdot,rdot,sigma_p,sigma_q,sigma_r,sigma_pdot,sigma_qdot,"
                       "sigma_rdot,clusters,quality,flags\n");
@@ -365,7 +371,10 @@ int check(const Args& a) {
       }
     }
   }
-  if (csv != nullptr) std::fclose(csv);
+  if (csv != nullptr && (std::ferror(csv) != 0 || std::fclose(csv) != 0)) {
+    std::fprintf(stderr, "capture_check: --rates-out %s: write failed\n", a.rates_out.c_str());
+    return 2;
+  }
 
   const long estimates = static_cast<long>(d.rates.size());
   if (estimates < a.min_estimates) {
