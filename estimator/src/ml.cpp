@@ -44,7 +44,7 @@ constexpr int sym6(int a, int b) noexcept { return a == b ? a : a + b + 2; }
 /// The GLS weights (inverse covariances) of the 7 sensors, stored entry by entry across the
 /// sensors (e[k][i]: entry k = sym6(a, b) of sensor i) so that the 7 inverses are computed
 /// together in vector lanes. Lane 7 is padding.
-constexpr int kLanes = 8;
+constexpr std::size_t kLanes = 8;
 struct Weights {
   alignas(16) std::array<std::array<double, kLanes>, 6> e{};
   double at(int i, int a, int b) const noexcept {
@@ -521,10 +521,11 @@ WSolution solve_rate(const Reduced& red, const Vec3& w0, int max_iterations) noe
 /// Starting point, from a direct (unweighted) solution of the linear stage: M from the fixed
 /// sensors (M e_j = (y_Fj - y_F0)/D_j), w_sym from its symmetric part (P = w w^T, the column of P
 /// with the largest diagonal), c from the Coriolis residual of each vibrator; then whichever of
-/// w_sym signed by c, or c itself (better at low rates), lies nearer the recent fit on a stream
-/// (`recent`), else the one the data prefer (the lower q: two evaluations of v^T S v).
+/// w_sym signed by c, or c itself (better at low rates), lies nearer the rate of the recent fit
+/// (f0, alpha, w) on a stream (`recent`), else the one the data prefer (the lower q: two
+/// evaluations of v^T S v).
 Vec3 starting_rate(const Reduced& red, const SensorKinematics& k, const Channels& y,
-                   const Vec3* recent) noexcept {
+                   const Vec9* recent) noexcept {
   Mat3 m;
   for (int j = 0; j < 3; ++j)
     m.col(j) = (sensor_of(y, fixed_sensor(j)) - sensor_of(y, 0)) / k.r[static_cast<std::size_t>(fixed_sensor(j))][j];
@@ -551,7 +552,10 @@ Vec3 starting_rate(const Reduced& red, const SensorKinematics& k, const Channels
   }
   const Vec3 c = (den.array() > 0.0).select(num.cwiseQuotient(den.cwiseMax(1e-300)), 0.0);
   if (w_sym.dot(c) < 0.0) w_sym = -w_sym;
-  if (recent != nullptr) return (c - *recent).squaredNorm() < (w_sym - *recent).squaredNorm() ? c : w_sym;
+  if (recent != nullptr) {
+    const Vec3 w_recent = recent->tail<3>();
+    return (c - w_recent).squaredNorm() < (w_sym - w_recent).squaredNorm() ? c : w_sym;
+  }
   return reduced_cost(red, c) < reduced_cost(red, w_sym) ? c : w_sym;
 }
 
@@ -667,8 +671,8 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
     // Start from the previous pass, else from the direct solution of this sample's linear
     // stage. (The previous sample's fit is a worse start: its distance to this optimum holds
     // both samples' noise, and it takes 3 Newton iterations where this takes 2.)
-    const Vec3 recent = weights_from_model ? Vec3(prior->tail<3>()) : Vec3::Zero();
-    const Vec3 w_start = pass > 0 ? sol.w : starting_rate(red, k, s.y, weights_from_model ? &recent : nullptr);
+    const Vec3 w_start =
+        pass > 0 ? sol.w : starting_rate(red, k, s.y, weights_from_model ? prior : nullptr);
     sol = solve_rate(red, w_start, o.max_iterations);
     cost = reduced_cost_pair(red, sol.w);
     // Newton may settle in the mirrored basin when the start was signed wrongly.
