@@ -1,7 +1,8 @@
 # gyroless::socketcan: a RAII SocketCAN CAN_RAW socket (docs/daemon.md, "SocketCAN"): FD
 # frames, kernel filters, error frames, receive timestamps, the overflow counter, batched
 # recvmmsg, bounded ENOBUFS retry, link-state queries. Used by gyrolessd's live mode and the
-# HIL tools. The frame conversion is can-protocol's socketcan.hpp.
+# HIL tools. The frame conversion is can-protocol's socketcan.hpp. unique_fd.hpp: an owned
+# descriptor (the interface queries' control socket, the daemon's signalfd/epoll/timerfds).
 add_library(gyroless_socketcan src/socket.cpp)
 add_library(gyroless::socketcan ALIAS gyroless_socketcan)
 target_include_directories(gyroless_socketcan PUBLIC

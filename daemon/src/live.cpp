@@ -1,14 +1,13 @@
 // gyrolessd live mode: the event loop. See live.hpp and docs/daemon.md.
 #include "gyroless/daemon/live.hpp"
 
-#include "gyroless/pipeline/calibrations.hpp"
-
 #include "gyroless/can/ids.hpp"
 #include "gyroless/daemon/engine.hpp"
 #include "gyroless/daemon/gyrolessd.hpp"
 #include "gyroless/daemon/sd_notify.hpp"
 #include "gyroless/pipeline/calibrations.hpp"
 #include "gyroless/socketcan/socket.hpp"
+#include "gyroless/socketcan/unique_fd.hpp"
 
 #include <linux/can/error.h>
 #include <sched.h>
@@ -48,20 +47,6 @@ constexpr double kErrorLogPeriodS = 1.0;           // error-frame / send-error l
 
 enum : std::uint64_t { kTagSignal = 1, kTagDeadline = 2, kTagTick = 3, kTagOutput = 4 };
 constexpr std::uint64_t kTagInput0 = 100;
-
-class Fd {
- public:
-  explicit Fd(int fd = -1) noexcept : fd_(fd) {}
-  ~Fd() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-  Fd(const Fd&) = delete;
-  Fd& operator=(const Fd&) = delete;
-  int get() const noexcept { return fd_; }
-
- private:
-  int fd_;
-};
 
 /// Kernel filters for the configured clusters: the sample frame and the 8 classic segments of
 /// each (3 filters per cluster); with more clusters than 512 filters allow, the frame kinds
@@ -633,10 +618,10 @@ int Live::run() {
   sigaddset(&mask, SIGHUP);
   ::sigprocmask(SIG_BLOCK, &mask, nullptr);
   ::signal(SIGPIPE, SIG_IGN);
-  const Fd sfd(::signalfd(-1, &mask, SFD_NONBLOCK | SFD_CLOEXEC));
-  const Fd efd(::epoll_create1(EPOLL_CLOEXEC));
-  const Fd dfd(::timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC));
-  const Fd tfd(::timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC));
+  const socketcan::UniqueFd sfd(::signalfd(-1, &mask, SFD_NONBLOCK | SFD_CLOEXEC));
+  const socketcan::UniqueFd efd(::epoll_create1(EPOLL_CLOEXEC));
+  const socketcan::UniqueFd dfd(::timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC));
+  const socketcan::UniqueFd tfd(::timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC));
   if (sfd.get() < 0 || efd.get() < 0 || dfd.get() < 0 || tfd.get() < 0) {
     log_.critical("cannot create the event loop's descriptors: {}", std::strerror(errno));
     return kExitOsErr;

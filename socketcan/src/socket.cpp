@@ -2,6 +2,7 @@
 #include "gyroless/socketcan/socket.hpp"
 
 #include "gyroless/can/socketcan.hpp"
+#include "gyroless/socketcan/unique_fd.hpp"
 
 #include <fcntl.h>
 #include <linux/can/raw.h>
@@ -34,19 +35,9 @@ bool set_ifr_name(ifreq& ifr, std::string_view iface) noexcept {
 }
 
 // A control socket for interface ioctls that works without AF_CAN in the kernel.
-class ControlSocket {
- public:
-  ControlSocket() noexcept : fd_(::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0)) {}
-  ~ControlSocket() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-  ControlSocket(const ControlSocket&) = delete;
-  ControlSocket& operator=(const ControlSocket&) = delete;
-  int fd() const noexcept { return fd_; }
-
- private:
-  int fd_;
-};
+UniqueFd control_socket() noexcept {
+  return UniqueFd(::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0));
+}
 
 std::int64_t to_ns(const timespec& ts) noexcept {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
@@ -114,12 +105,12 @@ std::optional<int> interface_index(std::string_view iface, Error* error) {
     }
     return std::nullopt;
   }
-  const ControlSocket ctl;
-  if (ctl.fd() < 0) {
+  const UniqueFd ctl = control_socket();
+  if (ctl.get() < 0) {
     if (error != nullptr) *error = make_error(iface, "socket(AF_UNIX)", errno);
     return std::nullopt;
   }
-  if (::ioctl(ctl.fd(), SIOCGIFINDEX, &ifr) != 0) {
+  if (::ioctl(ctl.get(), SIOCGIFINDEX, &ifr) != 0) {
     const int e = errno;
     if (error != nullptr) {
       *error = make_error(iface, "ioctl(SIOCGIFINDEX)", e,
@@ -137,26 +128,26 @@ LinkState query_link(std::string_view iface) noexcept {
     s.errnum = EINVAL;
     return s;
   }
-  const ControlSocket ctl;
-  if (ctl.fd() < 0) {
+  const UniqueFd ctl = control_socket();
+  if (ctl.get() < 0) {
     s.errnum = errno;
     return s;
   }
-  if (::ioctl(ctl.fd(), SIOCGIFINDEX, &ifr) != 0) {
+  if (::ioctl(ctl.get(), SIOCGIFINDEX, &ifr) != 0) {
     s.errnum = errno;
     return s;
   }
   s.exists = true;
   s.ifindex = ifr.ifr_ifindex;
-  if (::ioctl(ctl.fd(), SIOCGIFFLAGS, &ifr) != 0) {
+  if (::ioctl(ctl.get(), SIOCGIFFLAGS, &ifr) != 0) {
     s.errnum = errno;
     return s;
   }
   const auto flags = static_cast<unsigned>(static_cast<unsigned short>(ifr.ifr_flags));
   s.up = (flags & IFF_UP) != 0;
   s.running = (flags & IFF_RUNNING) != 0;
-  if (::ioctl(ctl.fd(), SIOCGIFMTU, &ifr) == 0) s.mtu = ifr.ifr_mtu;
-  if (::ioctl(ctl.fd(), SIOCGIFHWADDR, &ifr) == 0) {
+  if (::ioctl(ctl.get(), SIOCGIFMTU, &ifr) == 0) s.mtu = ifr.ifr_mtu;
+  if (::ioctl(ctl.get(), SIOCGIFHWADDR, &ifr) == 0) {
     s.is_can = ifr.ifr_hwaddr.sa_family == ARPHRD_CAN;
   }
   return s;
