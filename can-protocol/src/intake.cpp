@@ -83,6 +83,10 @@ void SampleIntake::reset() noexcept {
   }
 }
 
+void SampleIntake::reset_reassembly() noexcept {
+  for (Slot& s : slots_) s.reassembler.reset();
+}
+
 IntakeResult SampleIntake::reject(std::size_t index, std::uint16_t id, Reject r) noexcept {
   counters_.rejected.add(r);
   IntakeResult out{Disposition::kRejected, r, id, index < slots_.size()};

@@ -26,6 +26,7 @@ constexpr Names kNames[kRejectKinds] = {
     {"segment-missing", "classic segment missing: sample lost"},
     {"segment-duplicate", "classic segment duplicated"},
     {"segment-out-of-order", "classic segment out of order"},
+    {"timestamp-jump", "sensor timestamp does not fit the counter advance"},
 };
 
 std::size_t index(Reject r) noexcept {

@@ -301,7 +301,7 @@ void Live::check_links(double now) {
     }
     add_to_epoll(p, tag);
     ++counters_.reopened;
-    if (p.input) engine_->reset_sequences();  // frames were lost: restart the sequence checks
+    if (p.input) engine_->abandon_partial_payloads();  // the sequence checks count the loss
     log_.info("{}: interface is back, {} socket reopened", p.iface, p.input ? "input" : "output");
     set_status(std::string(state_name(engine_->state(now))) + ": " + describe_ports());
   };
@@ -394,7 +394,7 @@ void Live::error_frame(Port& p, const can::Frame& f, double now) {
   if (cls & CAN_ERR_TRX) what += " transceiver";
   if (cls & CAN_ERR_ACK) what += " no-ack";
   if (cls & CAN_ERR_BUSERROR) what += " bus-error";
-  if (cls & (CAN_ERR_BUSOFF | CAN_ERR_RESTARTED)) engine_->reset_sequences();
+  if (cls & (CAN_ERR_BUSOFF | CAN_ERR_RESTARTED)) engine_->abandon_partial_payloads();
   if (now - p.last_error_log >= kErrorLogPeriodS || (cls & (CAN_ERR_BUSOFF | CAN_ERR_RESTARTED))) {
     p.last_error_log = now;
     log_.warn("{}: error frame:{} (class 0x{:03X}); {} error frames so far ({} bus-off, {} "

@@ -107,7 +107,7 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
                              double duration_s, double rate_hz, std::uint64_t corrupted,
                              std::uint64_t repeated, std::uint64_t reordered,
                              std::uint64_t saturated_frames, std::uint64_t silent_instants,
-                             double stale_timeout_s, int max_counter_gap) {
+                             double stale_timeout_s) {
   Expectation e;
   e.scenario = scenario;
   e.fault = f;
@@ -122,6 +122,9 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
   const std::vector<std::pair<std::string, double>> bounds = {{"p", 2.0}, {"q", 0.5}, {"r", 0.5}};
   e.accuracy.push_back({0.0, duration_s + 1.0, bounds});
   e.fused.push_back({0.0, duration_s + 1.0, clusters, 0.9});
+  // Every frame the bus loses or the daemon rejects before its sequence check is a sample the
+  // next frame's counter gap counts as missing: none, but for the faults below.
+  e.samples_missing = 0;
   switch (f.kind) {
     case FaultKind::kNone: break;
     case FaultKind::kStuck:
@@ -136,20 +139,28 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
                  {f.end_s + m, duration_s + 1.0, clusters, 0.9}};
       break;
     case FaultKind::kSilent:
+      e.samples_missing = silent_instants;
       e.fused = {{0.0, f.start_s - m, clusters, 0.9},
                  {f.start_s + m, f.end_s - m, clusters - 1, 0.95},
                  {f.end_s + m, duration_s + 1.0, clusters, 0.9}};
-      // The first frame after the silence advances the counter by silent_instants + 1: beyond
-      // [can] max_counter_gap it is rejected as counter-jump (and the intake resynchronises).
-      if (silent_instants + 1 > static_cast<std::uint64_t>(max_counter_gap))
-        e.rejected.emplace_back("counter-jump", 1);
+      // The first frame after the silence advances the counter by silent_instants + 1; beyond
+      // [can] max_counter_gap the timestamp confirms it, so it is accepted (and the silent
+      // instants are counted as missing), never rejected.
       e.notes.push_back(fmt::format("Cluster {} is silent for {:.4g} s: stale after the daemon's "
                                     "stale timeout ({} s) if that is shorter.",
                                     f.cluster, f.end_s - f.start_s, stale_timeout_s));
       break;
-    case FaultKind::kCorrupt: e.rejected.emplace_back("bad-crc", corrupted); break;
+    case FaultKind::kCorrupt:
+      e.rejected.emplace_back("bad-crc", corrupted);
+      e.samples_missing = corrupted;  // the next frame's counter skips the corrupted one
+      break;
     case FaultKind::kRepeat: e.rejected.emplace_back("counter-repeat", repeated); break;
-    case FaultKind::kReorder: e.rejected.emplace_back("counter-jump", reordered); break;
+    case FaultKind::kReorder:
+      // The later frame of a swapped pair comes first (its predecessor counted missing), the
+      // earlier one then goes backwards.
+      e.rejected.emplace_back("counter-jump", reordered);
+      e.samples_missing = reordered;
+      break;
     case FaultKind::kBurst:
       e.notes.push_back("Burst frames are foreign: ignored, never rejected; the estimates go on.");
       break;
@@ -164,6 +175,7 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
       // Like a silence of every cluster: the first frame back may be a counter-jump, one per
       // cluster; which frames are lost depends on timing, so this is a bound, not a count.
       e.rejected_slack = static_cast<std::uint64_t>(clusters);
+      e.samples_missing.reset();  // what the outage loses depends on timing
       e.notes.push_back("Frames sent while the interface is down are lost (ENETDOWN); the "
                         "daemon must survive and resume within 100 ms of the interface coming up.");
       break;
@@ -192,6 +204,7 @@ std::string expectation_toml(const Expectation& e) {
                    num(e.fault.start_s), num(e.fault.end_s), e.fault.count, e.clusters,
                    num(e.duration_s), num(e.rate_hz), num(e.min_estimates_share),
                    e.rejected_total, e.rejected_slack);
+  if (e.samples_missing) o += fmt::format("samples_missing = {}\n", *e.samples_missing);
   o += "notes = [";
   for (std::size_t i = 0; i < e.notes.size(); ++i)
     o += fmt::format("{}\"{}\"", i ? ", " : "", e.notes[i]);
@@ -247,6 +260,8 @@ Expectation load_expectation(const std::string& path) {
   e.min_estimates_share = t["min_estimates_share"].value_or(0.9);
   e.rejected_total = static_cast<std::uint64_t>(t["rejected_total"].value_or(std::int64_t{0}));
   e.rejected_slack = static_cast<std::uint64_t>(t["rejected_slack"].value_or(std::int64_t{0}));
+  if (const auto m = t["samples_missing"].value<std::int64_t>())
+    e.samples_missing = static_cast<std::uint64_t>(*m);
   if (const toml::table* r = t["rejected"].as_table())
     for (const auto& [k, v] : *r)
       e.rejected.emplace_back(std::string(k.str()),

@@ -14,6 +14,7 @@
 #include <spdlog/spdlog.h>
 
 #include <atomic>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -316,6 +317,30 @@ std::vector<std::pair<std::string, std::uint64_t>> count_rejections(const std::s
   return {by.begin(), by.end()};
 }
 
+std::optional<std::uint64_t> count_missing(const std::string& log_path) {
+  std::ifstream in(log_path);
+  std::string line;
+  std::optional<std::uint64_t> live, replay;
+  // The number before `suffix`, searched from `from`.
+  const auto number_before = [](const std::string& l, std::size_t from,
+                                std::string_view suffix) -> std::optional<std::uint64_t> {
+    const std::size_t p = l.find(suffix, from);
+    if (p == std::string::npos || p == 0) return std::nullopt;
+    std::size_t b = p;
+    while (b > 0 && std::isdigit(static_cast<unsigned char>(l[b - 1]))) --b;
+    if (b == p) return std::nullopt;
+    return std::stoull(l.substr(b, p - b));
+  };
+  while (std::getline(in, line)) {
+    if (const std::size_t f = line.find("final counters:"); f != std::string::npos) {
+      if (auto n = number_before(line, f, " missing,")) live = n;
+    } else if (const std::size_t c = line.find("candump: "); c != std::string::npos) {
+      if (auto n = number_before(line, c, " lost (counter gaps)")) replay = n;
+    }
+  }
+  return live ? live : replay;
+}
+
 std::vector<CheckResult> check_expectation(const Expectation& e, const RunObservation& o) {
   std::vector<CheckResult> out;
   // Rejections by kind (exact) and in all.
@@ -349,6 +374,13 @@ std::vector<CheckResult> check_expectation(const Expectation& e, const RunObserv
                                e.rejected_total + e.rejected_slack),
                    *o.rejected_total >= e.rejected_total &&
                        *o.rejected_total <= e.rejected_total + e.rejected_slack});
+  if (e.samples_missing) {
+    out.push_back({"samples counted as lost (counter gaps, daemon log)",
+                   o.samples_missing ? fmt::format("{} (expected {})", *o.samples_missing,
+                                                   *e.samples_missing)
+                                     : std::string("the daemon log does not say"),
+                   o.samples_missing && *o.samples_missing == *e.samples_missing});
+  }
   // Estimates in all.
   std::uint64_t usable = 0;
   for (const MatchedRow& r : o.rows) usable += std::isfinite(r.estimate[0]) ? 1u : 0u;
@@ -675,6 +707,7 @@ int run_run(const RunOptions& o) {
     bool found = false;
     obs.rejected_by_kind = count_rejections(daemon_log.string(), &found);
     obs.have_rejected_by_kind = found;
+    obs.samples_missing = count_missing(daemon_log.string());
     {
       std::ifstream cin(capture_path, std::ios::binary);
       const CaptureResult cap = read_capture(cin, capture_path.string(), {o.node_id, {}});

@@ -285,7 +285,7 @@ int run_simulate(const SimulateOptions& o) {
     const Expectation expect = make_expectation(
         to_string(o.scenario), fault, static_cast<int>(sc.clusters.size()), sc.duration_s,
         sc.rate_hz, injector.corrupted(), injector.repeated(), injector.reordered(),
-        encoder.saturated_frames(), silent_instants, 0.05, 100);
+        encoder.saturated_frames(), silent_instants, 0.05);
     AtomicFile expect_file(dir / "expect.toml");
     expect_file.write(expectation_toml(expect));
     expect_file.commit();

@@ -147,7 +147,7 @@ TEST(Expectation, TomlRoundTrip) {
   FaultOptions f;
   f.kind = FaultKind::kSilent;
   f.cluster = 1;
-  const Expectation e = make_expectation("rocket", f, 3, 0.25, 2000.0, 0, 0, 0, 0, 100, 0.05, 100);
+  const Expectation e = make_expectation("rocket", f, 3, 0.25, 2000.0, 0, 0, 0, 0, 100, 0.05);
   const auto dir = std::filesystem::temp_directory_path() / "gyroless_fault_test";
   std::filesystem::create_directories(dir);
   const auto path = dir / "expect.toml";
@@ -158,17 +158,25 @@ TEST(Expectation, TomlRoundTrip) {
   const Expectation r = load_expectation(path.string());
   EXPECT_EQ(r.fault.kind, FaultKind::kSilent);
   EXPECT_EQ(r.clusters, 3);
-  ASSERT_EQ(r.rejected.size(), 1u);  // 100 silent instants: the counter advances 101 > 100
-  EXPECT_EQ(r.rejected[0].first, "counter-jump");
-  EXPECT_EQ(r.rejected[0].second, 1u);
+  // 100 silent instants: the counter advances 101 > max_counter_gap, but the timestamp
+  // confirms it, so the first frame back is accepted (the silence counted as missing).
+  EXPECT_TRUE(r.rejected.empty());
   ASSERT_EQ(r.fused.size(), 3u);
   EXPECT_EQ(r.fused[1].clusters, 2);
   EXPECT_DOUBLE_EQ(r.fused[1].from_s, e.fused[1].from_s);
   ASSERT_EQ(r.accuracy.size(), 1u);
   EXPECT_EQ(r.accuracy[0].max_rms.size(), 3u);
-  // 99 silent instants: the counter advances 100, which max_counter_gap 100 still accepts.
-  const Expectation ok = make_expectation("rocket", f, 3, 0.25, 2000.0, 0, 0, 0, 0, 99, 0.05, 100);
-  EXPECT_TRUE(ok.rejected.empty());
+  // Rejections round-trip by kind.
+  f.kind = FaultKind::kCorrupt;
+  const Expectation c = make_expectation("rocket", f, 3, 0.25, 2000.0, 4, 0, 0, 0, 0, 0.05);
+  {
+    std::ofstream out(path);
+    out << expectation_toml(c);
+  }
+  const Expectation rc = load_expectation(path.string());
+  ASSERT_EQ(rc.rejected.size(), 1u);
+  EXPECT_EQ(rc.rejected[0].first, "bad-crc");
+  EXPECT_EQ(rc.rejected[0].second, 4u);
 }
 
 TEST(Expectation, BadFileNamesTheLine) {
@@ -199,6 +207,7 @@ RunObservation steady(int clusters, double err, std::size_t n = 500) {
     o.clusters_fused.push_back(clusters);
   }
   o.have_rejected_by_kind = true;
+  o.samples_missing = 0;
   return o;
 }
 
@@ -209,7 +218,7 @@ bool all_pass(const std::vector<CheckResult>& c) {
 }
 
 TEST(Checks, NominalPassesAndEachCriterionCanFail) {
-  const Expectation e = make_expectation("rocket", {}, 2, 0.25, 2000.0, 0, 0, 0, 0, 0, 0.05, 100);
+  const Expectation e = make_expectation("rocket", {}, 2, 0.25, 2000.0, 0, 0, 0, 0, 0, 0.05);
   EXPECT_TRUE(all_pass(check_expectation(e, steady(2, 0.1))));
   // Accuracy: 2.5 rad/s everywhere breaks the p limit of 2.
   EXPECT_FALSE(all_pass(check_expectation(e, steady(2, 2.5))));
@@ -226,15 +235,20 @@ TEST(Checks, NominalPassesAndEachCriterionCanFail) {
 TEST(Checks, SilentClusterWindow) {
   FaultOptions f;
   f.kind = FaultKind::kSilent;
-  const Expectation e = make_expectation("rocket", f, 2, 0.25, 2000.0, 0, 0, 0, 0, 100, 0.05, 100);
+  const Expectation e = make_expectation("rocket", f, 2, 0.25, 2000.0, 0, 0, 0, 0, 100, 0.05);
   RunObservation o = steady(2, 0.1);
-  o.rejected_by_kind = {{"counter-jump", 1}};
+  o.samples_missing = 100;
   EXPECT_FALSE(all_pass(check_expectation(e, o)));  // cluster never went missing
   for (std::size_t k = 0; k < o.rows.size(); ++k)
     if (o.rows[k].t >= 0.1 && o.rows[k].t < 0.15) o.clusters_fused[k] = 1;
   EXPECT_TRUE(all_pass(check_expectation(e, o)));
-  o.rejected_by_kind = {};
-  EXPECT_FALSE(all_pass(check_expectation(e, o)));  // the counter-jump must be seen
+  o.samples_missing = 99;
+  EXPECT_FALSE(all_pass(check_expectation(e, o)));  // every lost sample must be counted
+  o.samples_missing.reset();
+  EXPECT_FALSE(all_pass(check_expectation(e, o)));  // ... and the log must say so
+  o.samples_missing = 100;
+  o.rejected_by_kind = {{"counter-jump", 1}};
+  EXPECT_FALSE(all_pass(check_expectation(e, o)));  // the first frame back is accepted
 }
 
 TEST(Checks, LinkDownGapOnlyJudgedLive) {
@@ -242,7 +256,7 @@ TEST(Checks, LinkDownGapOnlyJudgedLive) {
   f.kind = FaultKind::kLinkDown;
   f.start_s = 0.1;
   f.end_s = 0.12;
-  const Expectation e = make_expectation("rocket", f, 2, 0.25, 2000.0, 0, 0, 0, 0, 0, 0.05, 100);
+  const Expectation e = make_expectation("rocket", f, 2, 0.25, 2000.0, 0, 0, 0, 0, 0, 0.05);
   RunObservation o = steady(2, 0.1);
   o.live = true;
   EXPECT_FALSE(all_pass(check_expectation(e, o)));  // estimates while the link was down
@@ -382,6 +396,29 @@ TEST(Rejections, TheLiveDaemonsFinalCountersWin) {
   }
   EXPECT_TRUE(count_rejections(path.string(), &found).empty());
   EXPECT_TRUE(found);
+}
+
+TEST(Missing, CountedFromTheLiveOrReplayLog) {
+  const auto path = std::filesystem::temp_directory_path() / "gyroless_daemon_missing_log.txt";
+  {
+    std::ofstream out(path);
+    out << "x [info] stats: in 10 frames (5/s), 9 samples, 0 ignored, rejected 0 [none], 3 "
+           "missing, 0 late\n"
+           "x [info] final counters: in 1000 frames (442/s), 990 samples, 0 ignored, rejected 12 "
+           "[counter-jump 10, bad-crc 2], 10 missing, 4 late\n";
+  }
+  EXPECT_EQ(count_missing(path.string()), std::optional<std::uint64_t>(10));
+  {
+    std::ofstream out(path);
+    out << "x [info] candump: 400 frames (0 ignored, not sample frames), 390 samples, 10 "
+           "rejected, 7 lost (counter gaps), 0 bad lines\n";
+  }
+  EXPECT_EQ(count_missing(path.string()), std::optional<std::uint64_t>(7));
+  {
+    std::ofstream out(path);
+    out << "x [info] nothing here\n";
+  }
+  EXPECT_FALSE(count_missing(path.string()).has_value());
 }
 
 }  // namespace

@@ -134,9 +134,13 @@ class SampleIntake {
   /// unspecified but valid state).
   IntakeResult push(const Frame& frame, Sample& out) noexcept;
 
-  /// Forgets sequence and reassembly state (e.g. after a bus-off or when a replay restarts);
-  /// counters are kept.
+  /// Forgets sequence and reassembly state (e.g. when a replay restarts); counters and the
+  /// clock extension are kept (SequenceChecker::reset).
   void reset() noexcept;
+  /// Abandons partly received classic payloads only (after a bus-off or an interface outage:
+  /// their other segments are lost). The sequences carry on, so the samples lost meanwhile are
+  /// counted from the counter and timestamp of the next frame.
+  void reset_reassembly() noexcept;
 
   /// Index of a configured cluster id, or -1.
   int cluster_index(std::uint16_t id) const noexcept;

@@ -28,8 +28,9 @@ enum class Reject : std::uint8_t {
   kSegmentMissing,      // classic segment sequence has a gap: the sample is lost
   kSegmentDuplicate,    // classic segment repeated (identical): dropped, assembly continues
   kSegmentOutOfOrder,   // classic segment not expected here (orphan, reordered)
+  kTimestampJump,       // sensor timestamp advanced, but not by the counter advance's periods
 };
-inline constexpr std::size_t kRejectKinds = 18;  // including kNone
+inline constexpr std::size_t kRejectKinds = 19;  // including kNone
 
 /// Short machine name: "bad-crc".
 const char* reject_name(Reject r) noexcept;

@@ -106,8 +106,9 @@ class Engine {
   void flush(double now) noexcept;
   /// Sends one health frame now, with `state` (e.g. kStopping) instead of the computed one.
   void send_health(double now, const can::DaemonState* state = nullptr) noexcept;
-  /// Forgets the intake's sequence and reassembly state (after an interface outage).
-  void reset_sequences() noexcept { intake_.reset(); }
+  /// Abandons the intake's partly received classic payloads (after an interface outage or a
+  /// bus-off). The sequence checks carry on, so the samples lost meanwhile are counted.
+  void abandon_partial_payloads() noexcept { intake_.reset_reassembly(); }
 
   /// When the pending set's deadline passes (monotonic s); < 0 when no set is pending.
   double deadline() const noexcept { return pipeline_.pending() ? deadline_ : -1.0; }

@@ -74,6 +74,9 @@ struct Expectation {
   std::vector<std::pair<std::string, std::uint64_t>> rejected;
   std::uint64_t rejected_total{0};
   std::uint64_t rejected_slack{0};  // more rejections allowed (timing-dependent faults)
+  // Samples the daemon must count as lost (counter gaps), exactly; unset: not checked (a link
+  // outage loses what the timing makes it lose).
+  std::optional<std::uint64_t> samples_missing;
   // Windows of sample time with the number of fused clusters that most estimates must show.
   struct FusedWindow {
     double from_s, to_s;
@@ -106,7 +109,7 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
                              double duration_s, double rate_hz, std::uint64_t corrupted,
                              std::uint64_t repeated, std::uint64_t reordered,
                              std::uint64_t saturated_frames, std::uint64_t silent_instants,
-                             double stale_timeout_s, int max_counter_gap);
+                             double stale_timeout_s);
 std::string expectation_toml(const Expectation& e);
 /// Reads expect.toml; throws std::runtime_error naming file:line for a bad file.
 Expectation load_expectation(const std::string& path);

@@ -46,6 +46,7 @@ struct RunObservation {
   std::vector<std::pair<std::string, std::uint64_t>> rejected_by_kind;  // from the daemon log
   bool have_rejected_by_kind{false};
   std::optional<std::uint64_t> rejected_total;  // the last health frame's
+  std::optional<std::uint64_t> samples_missing;  // counted by the daemon (its log)
   bool live{false};                       // over a bus (link actions happened)
   int daemon_exit{0};
   std::uint64_t capture_overflow{0};
@@ -57,6 +58,11 @@ std::vector<CheckResult> check_expectation(const Expectation& e, const RunObserv
 /// Counts "rejected frame: KIND (" in a daemon log, by kind.
 std::vector<std::pair<std::string, std::uint64_t>> count_rejections(const std::string& log_path,
                                                                     bool* found);
+
+/// Samples the daemon counted as lost (counter gaps), from its log: the live daemon's last
+/// "final counters: ... N missing," line, else the replay's "candump: ... N lost (counter
+/// gaps)" summary. nullopt when the log has neither.
+std::optional<std::uint64_t> count_missing(const std::string& log_path);
 
 CLI::App* add_run_command(CLI::App& app, RunOptions& options);
 int run_run(const RunOptions& options);
