@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <utility>
 #include <sstream>
@@ -92,7 +93,8 @@ class CandumpReplay : public ::testing::Test {
 
   /// The candump lines of `n` sample instants of both clusters (t = k * 500 us, exact
   /// outputs quantised to the configured ADC; the phase the configuration gives).
-  std::vector<std::string> good_lines(int n) const {
+  std::vector<std::string> good_lines(
+      int n, const std::function<void(int, std::uint16_t, can::SamplePayload&)>& edit = {}) const {
     std::vector<std::string> lines;
     const test::Motion m;
     for (int k = 0; k < n; ++k) {
@@ -111,6 +113,7 @@ class CandumpReplay : public ::testing::Test {
           p.counts[ch] = static_cast<std::int16_t>(
               std::nearbyint(y[static_cast<Eigen::Index>(ch)] / c.scale.lsb_mps2[ch]));
         }
+        if (edit) edit(k, c.id, p);
         can::LogRecord r;
         r.timestamp_us = 1700000000000000ULL + us;
         r.set_interface("vcan0");
@@ -200,6 +203,40 @@ TEST_F(CandumpReplay, BadFramesAreRejectedWithTheirLineAndGoodOnesAllUsed) {
   const Result rc = run(args(clean_log, dir_ / "clean.csv"));
   ASSERT_EQ(rc.code, 0) << rc.output;
   EXPECT_EQ(lines_of(dir_ / "rates.csv.partial"), lines_of(dir_ / "clean.csv"));
+}
+
+TEST_F(CandumpReplay, ATornTimestampCostsOneInstantOfOneCluster) {
+  // Cluster 1's frame of instant 100 carries a timestamp 65 536 us ahead (valid CRC, counter in
+  // sequence). It is rejected, and nothing else changes: every later instant fuses both
+  // clusters at its own time (it used to cost 100 frames and then put cluster 1 2^32 us ahead,
+  // never fused again).
+  constexpr int kInstants = 300;
+  const auto lines = good_lines(kInstants, [](int k, std::uint16_t id, can::SamplePayload& p) {
+    if (k == 100 && id == 1) p.timestamp_us += 65536;
+  });
+  const fs::path log = write("torn.log", lines);
+  const Result r = run(args(log, dir_ / "rates.csv"));
+  EXPECT_EQ(r.code, 65) << r.output;  // a rejected frame: the result stays .partial
+  EXPECT_NE(r.output.find(log.string() + ":201: cluster 1: rejected frame: timestamp-jump"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("rejected frames by kind: timestamp-jump 1"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("1 lost (counter gaps)"), std::string::npos) << r.output;
+  const auto rows = lines_of(dir_ / "rates.csv.partial");
+  ASSERT_EQ(rows.size(), kInstants + 1u);
+  int one_cluster = 0;
+  for (std::size_t i = 1; i < rows.size(); ++i) {
+    const auto f = fields_of(rows[i]);
+    EXPECT_NEAR(f[0], static_cast<double>(i - 1) * 500e-6, 1e-9) << rows[i];
+    if (f[13] == 1) {
+      ++one_cluster;
+      EXPECT_EQ(i - 1, 100u) << rows[i];
+    } else {
+      EXPECT_EQ(f[13], 2) << rows[i];
+    }
+  }
+  EXPECT_EQ(one_cluster, 1);
 }
 
 TEST_F(CandumpReplay, OutputLogDecodesToTheRates) {
