@@ -33,6 +33,7 @@ if(GYROLESS_BUILD_BENCHMARKS)
 endif()
 
 # Libraries, bottom up: each folder is one library target with one public header tree.
+add_subdirectory(fileio)      # gyroless::fileio     bounded reads, no output over an input, atomic writes
 add_subdirectory(core)        # gyroless::core       types, cluster geometry, mounts, sensor uncertainty
 add_subdirectory(estimator)   # gyroless::estimator  every estimation method + fusion (no I/O)
 add_subdirectory(sim)         # gyroless::sim        rigid-body trajectories, sensor error model, ADC

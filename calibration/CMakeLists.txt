@@ -14,7 +14,7 @@ add_library(gyroless::calibration ALIAS gyroless_calibration)
 target_include_directories(gyroless_calibration PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(gyroless_calibration
-  PUBLIC gyroless::core gyroless::sim gyroless::can
+  PUBLIC gyroless::core gyroless::sim gyroless::can gyroless::fileio
   PRIVATE Ceres::ceres spdlog::spdlog tomlplusplus::tomlplusplus)
 gyroless_target_defaults(gyroless_calibration)
 # Ceres' and glog's headers trip our stricter warnings: include them as system headers.

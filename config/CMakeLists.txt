@@ -7,7 +7,7 @@ target_include_directories(gyroless_config PUBLIC
 # gyroless::can for the [can] table's target types (ChannelScale, IntakeOptions, ...).
 target_link_libraries(gyroless_config
   PUBLIC gyroless::core gyroless::estimator gyroless::can
-  PRIVATE tomlplusplus::tomlplusplus)
+  PRIVATE tomlplusplus::tomlplusplus gyroless::fileio)
 gyroless_target_defaults(gyroless_config)
 
 if(GYROLESS_BUILD_TESTS)

@@ -7,7 +7,7 @@ target_compile_definitions(gyroless_hil PRIVATE GYROLESS_SOURCE_DIR="${PROJECT_S
 add_library(gyroless::hil ALIAS gyroless_hil)
 target_include_directories(gyroless_hil PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
-target_link_libraries(gyroless_hil PUBLIC gyroless::sim gyroless::can PRIVATE CLI11::CLI11 spdlog::spdlog
+target_link_libraries(gyroless_hil PUBLIC gyroless::sim gyroless::can gyroless::fileio PRIVATE CLI11::CLI11 spdlog::spdlog
   tomlplusplus::tomlplusplus)
 gyroless_target_defaults(gyroless_hil)
 # replay sends through gyroless::socketcan; OFF falls back to a minimal CAN_RAW socket of our own.

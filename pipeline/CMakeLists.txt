@@ -13,7 +13,7 @@ add_library(gyroless::pipeline ALIAS gyroless_pipeline)
 target_include_directories(gyroless_pipeline PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(gyroless_pipeline
-  PUBLIC gyroless::config gyroless::can gyroless::estimator gyroless::core
+  PUBLIC gyroless::config gyroless::can gyroless::estimator gyroless::core gyroless::fileio
   # Only the calibration-file reader is used (no Ceres symbols): with the toolchain's
   # --as-needed the daemon does not depend on libceres at run time.
   PRIVATE gyroless::calibration)

@@ -1,5 +1,7 @@
 #include "gyroless/calibration/calibration_file.hpp"
 
+#include "gyroless/fileio/read.hpp"
+
 #include "toml_util.hpp"
 
 #include <spdlog/fmt/fmt.h>
@@ -186,13 +188,13 @@ ClusterCalibration load_calibration_text(const std::string& text, const std::str
 
 ClusterCalibration load_calibration(const std::filesystem::path& file,
                                     std::uint16_t expected_cluster_id) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in)
-    throw CalibrationError(CalibrationError::Kind::kInput,
-                           fmt::format("{}: cannot open the calibration file", file.string()));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return load_calibration_text(ss.str(), file.string(), expected_cluster_id);
+  std::string text;
+  try {
+    text = fileio::read_regular_file(file, "calibration file").text;
+  } catch (const fileio::FileError& e) {
+    throw CalibrationError(CalibrationError::Kind::kInput, e.what());
+  }
+  return load_calibration_text(text, file.string(), expected_cluster_id);
 }
 
 std::string utc_now() {

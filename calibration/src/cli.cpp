@@ -5,6 +5,7 @@
 #include "gyroless/calibration/recording.hpp"
 #include "gyroless/calibration/sha256.hpp"
 #include "gyroless/calibration/simulate.hpp"
+#include "gyroless/fileio/atomic_file.hpp"
 
 #include <CLI/CLI.hpp>
 #include <spdlog/fmt/fmt.h>
@@ -30,34 +31,17 @@ struct IoError : std::runtime_error {
   IoError(int c, const std::string& s) : std::runtime_error(s), code(c) {}
 };
 
-/// Writes `text` to `path` through path.tmp.<pid> and a rename: never a partial file.
+/// Writes `text` to `path` atomically (fileio::AtomicFile: never a partial file, never over
+/// an input such as the recording or the plan, never over a special file).
 void write_atomic(const std::filesystem::path& path, const std::string& text) {
-  const std::filesystem::path tmp = path.string() + ".tmp." + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw IoError(kCalExitCantCreate, fmt::format("{}: cannot create", path.string()));
-    out.write(text.data(), static_cast<std::streamsize>(text.size()));
-    out.flush();
-    if (!out) {
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
-      throw IoError(kCalExitIoErr, fmt::format("{}: write failed", path.string()));
-    }
+  try {
+    fileio::AtomicFile f(path);
+    f.write(text);
+    f.commit();
+  } catch (const fileio::WriteError& e) {
+    throw IoError(e.kind() == fileio::WriteError::Kind::kWrite ? kCalExitIoErr : kCalExitCantCreate,
+                  e.what());
   }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw IoError(kCalExitCantCreate, fmt::format("{}: cannot create: {}", path.string(), ec.message()));
-  }
-}
-
-std::string read_all(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) throw CalibrationError(CalibrationError::Kind::kInput, fmt::format("{}: cannot open", p.string()));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
 }
 
 int exit_for(CalibrationError::Kind k) {
@@ -101,6 +85,16 @@ int run_calibrate(const CalOptions& o) {
   spdlog::info("gyroless-cal: cluster {}: plan {} ({} mounts, {} segments), recording {}",
                plan.cluster_id, plan.file, plan.mounts.size(), plan.segments.size(), o.recording);
   const Recording rec = read_recording(o.recording, plan);
+  // Every output is checked against the inputs (now registered) before the fit: none of them
+  // is written when one of them may not be.
+  for (const std::string& out : {o.output, o.report}) {
+    if (out.empty()) continue;
+    try {
+      fileio::check_output(out);
+    } catch (const fileio::WriteError& e) {
+      throw IoError(kCalExitCantCreate, e.what());
+    }
+  }
   for (const std::string& w : rec.report.warnings) spdlog::warn("{}", w);
   spdlog::info("gyroless-cal: {} frames of cluster {}, {} samples in segments, SHA-256 {}",
                rec.report.frames_of_cluster, plan.cluster_id,
@@ -115,7 +109,7 @@ int run_calibrate(const CalOptions& o) {
   info.recording = std::filesystem::path(o.recording).filename().string();
   info.recording_sha256 = rec.report.sha256;
   info.plan = std::filesystem::path(o.plan).filename().string();
-  info.plan_sha256 = sha256_hex(read_all(o.plan));
+  info.plan_sha256 = plan.sha256;
   info.created_utc = utc_now();
   info.tool_version = GYROLESS_VERSION;
   write_atomic(o.output, format_calibration_file(r, info));

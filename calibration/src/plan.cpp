@@ -1,5 +1,8 @@
 #include "gyroless/calibration/plan.hpp"
 
+#include "gyroless/calibration/sha256.hpp"
+#include "gyroless/fileio/read.hpp"
+
 #include "gyroless/core/mount.hpp"
 #include "toml_util.hpp"
 
@@ -177,16 +180,15 @@ TestPlan parse_plan_text(std::string_view text, const std::string& name) {
 }
 
 TestPlan parse_plan(const std::filesystem::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in)
-    throw CalibrationError(CalibrationError::Kind::kInput,
-                           fmt::format("{}: cannot open the plan file", file.string()));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad())
-    throw CalibrationError(CalibrationError::Kind::kInput,
-                           fmt::format("{}: cannot read the plan file", file.string()));
-  return parse_plan_text(ss.str(), file.string());
+  std::string text;
+  try {
+    text = fileio::read_regular_file(file, "plan file").text;
+  } catch (const fileio::FileError& e) {
+    throw CalibrationError(CalibrationError::Kind::kInput, e.what());
+  }
+  TestPlan plan = parse_plan_text(text, file.string());
+  plan.sha256 = sha256_hex(text);
+  return plan;
 }
 
 namespace {

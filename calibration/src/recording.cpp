@@ -1,6 +1,7 @@
 #include "gyroless/calibration/recording.hpp"
 
 #include "gyroless/calibration/sha256.hpp"
+#include "gyroless/fileio/read.hpp"
 #include "gyroless/can/candump.hpp"
 #include "gyroless/can/ids.hpp"
 #include "gyroless/can/intake.hpp"
@@ -369,16 +370,13 @@ Recording read_recording_text(const std::string& text, const std::string& name,
 
 Recording read_recording(const std::filesystem::path& file, const TestPlan& plan,
                          const RecordingOptions& options) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in)
-    throw CalibrationError(CalibrationError::Kind::kInput,
-                           fmt::format("{}: cannot open the recording", file.string()));
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad())
-    throw CalibrationError(CalibrationError::Kind::kInput,
-                           fmt::format("{}: cannot read the recording", file.string()));
-  return read_recording_text(ss.str(), file.string(), plan, options);
+  std::string text;
+  try {
+    text = fileio::read_regular_file(file, "recording", kMaxRecordingBytes).text;
+  } catch (const fileio::FileError& e) {
+    throw CalibrationError(CalibrationError::Kind::kInput, e.what());
+  }
+  return read_recording_text(text, file.string(), plan, options);
 }
 
 }  // namespace gyroless::calibration

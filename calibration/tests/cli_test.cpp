@@ -87,6 +87,27 @@ TEST_F(Cli, SimulateCalibrateLoad) {
   EXPECT_NE(slurp(err).find("unobservable"), std::string::npos) << slurp(err);
   EXPECT_FALSE(fs::exists(out2));
   EXPECT_EQ(run("--help", err), 0);
+
+  // An output that is an input (the recording, the plan) or a special file is refused before
+  // anything is written (exit 73); a FIFO or a device as an input is refused unread (66).
+  const std::string plan_before = slurp(dir_ / "plan.toml");
+  for (const fs::path& bad : {dir_ / "plan.toml", dir_ / "table.log"}) {
+    EXPECT_EQ(run(common + " --cluster 2 --output " + bad.string(), err), 73) << bad;
+    EXPECT_NE(slurp(err).find(bad.string() + ": refusing to write the output: it is the input"),
+              std::string::npos)
+        << slurp(err);
+  }
+  EXPECT_EQ(run(common + " --cluster 2 --output " + out2.string() + " --report " +
+                    (dir_ / "plan.toml").string(), err), 73);
+  EXPECT_EQ(slurp(dir_ / "plan.toml"), plan_before);
+  EXPECT_EQ(run(common + " --cluster 2 --output /dev/null", err), 73);
+  EXPECT_TRUE(fs::is_character_file("/dev/null"));
+  EXPECT_EQ(run("--recording /dev/zero --plan " + (dir_ / "plan.toml").string() +
+                    " --cluster 2 --output " + out2.string(), err), 66);
+  EXPECT_NE(slurp(err).find("/dev/zero: cannot use as recording: it is a character device"),
+            std::string::npos)
+      << slurp(err);
+  EXPECT_FALSE(fs::exists(out2));
 }
 
 }  // namespace

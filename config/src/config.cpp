@@ -8,6 +8,8 @@
 // function + one kSections entry + the fields in Config.
 #include "gyroless/config/config.hpp"
 
+#include "gyroless/fileio/read.hpp"
+
 #include "gyroless/can/candump.hpp"
 
 #include <toml++/toml.h>
@@ -904,24 +906,20 @@ Config parse_config(std::string_view text, std::string_view source_name) {
 
 Config load_config(const std::filesystem::path& file) {
   const std::string name = file.string();
-  const auto cannot = [&name](const std::string& what) {
-    return ConfigError(ConfigError::Kind::kCannotOpen,
-                       {ConfigDiagnostic{name, 0, 0, "", what}});
-  };
-  std::error_code ec;
-  if (std::filesystem::is_directory(file, ec)) {
-    throw cannot("cannot open configuration file: is a directory");
+  fileio::FileContents contents;
+  try {
+    contents = fileio::read_regular_file(file, "configuration file");
+  } catch (const fileio::FileError& e) {
+    // The message starts with the path, which the diagnostic names already.
+    std::string what = e.what();
+    if (what.rfind(name + ": ", 0) == 0) what.erase(0, name.size() + 2);
+    throw ConfigError(ConfigError::Kind::kCannotOpen, {ConfigDiagnostic{name, 0, 0, "", what}});
   }
-  std::ifstream in(file, std::ios::binary);
-  if (!in) {
-    throw cannot(std::string("cannot open configuration file: ") + std::strerror(errno));
+  Config cfg = parse_config(contents.text, name);
+  if (std::string why = fileio::permission_warning(contents.info); !why.empty()) {
+    cfg.warnings.push_back(ConfigDiagnostic{name, 0, 0, "", "configuration file is " + why});
   }
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) {
-    throw cannot(std::string("cannot read configuration file: ") + std::strerror(errno));
-  }
-  return parse_config(text.str(), name);
+  return cfg;
 }
 
 }  // namespace gyroless

@@ -194,6 +194,7 @@ int gyrolessd_main(int argc, char** argv) {
     log->error("{}: {} calibration file(s) rejected", config_path, problems.size());
     return kExitConfig;
   }
+  for (const auto& w : config.warnings) log->warn("{}", w.to_string());
   log_config(*log, config);
 
   if (replay_path.empty()) {

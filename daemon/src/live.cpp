@@ -536,6 +536,7 @@ void Live::reload() {
          options_.config_path);
     return;
   }
+  for (const auto& w : next.warnings) log_.warn("{}", w.to_string());
   const bool same_ports = next.can.interfaces == config_.can.interfaces &&
                           next.can.output_iface() == config_.can.output_iface();
   std::vector<Port> ports;

@@ -15,6 +15,7 @@
 #include <limits>
 #include <sstream>
 #include <string>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 #include <vector>
@@ -382,6 +383,91 @@ TEST_F(Gyrolessd, UncreatableOutput) {
                                "--output", (dir_ / "no-such-dir" / "RATES.csv").string()});
   EXPECT_EQ(r.code, 73) << r.output;
   EXPECT_NE(r.output.find("cannot create output"), std::string::npos) << r.output;
+}
+
+std::string contents(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+TEST_F(Gyrolessd, AnOutputThatIsAnInputIsRefusedBeforeAnythingIsWritten) {
+  // `--output` naming the replayed file or the configuration (under any name: a hard link, a
+  // symbolic link) used to overwrite it and exit 0.
+  const Config cfg = write_config(test::two_cluster_toml("gls"));
+  write_samples(exact_rows(cfg, 20));
+  const std::string samples_before = contents(samples_);
+  const std::string config_before = contents(config_);
+  fs::create_hard_link(samples_, dir_ / "hard.csv");
+  fs::create_symlink(config_, dir_ / "link.toml");
+  for (const fs::path& out : {samples_, config_, dir_ / "hard.csv", dir_ / "link.toml"}) {
+    const Result r = run_gyrolessd({"--config", config_.string(), "--replay", samples_.string(),
+                                    "--output", out.string()});
+    EXPECT_EQ(r.code, 73) << out << r.output;
+    EXPECT_NE(r.output.find(out.string() + ": refusing to write the output: it is the input"),
+              std::string::npos)
+        << r.output;
+    EXPECT_EQ(contents(samples_), samples_before);
+    EXPECT_EQ(contents(config_), config_before);
+    EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+  }
+}
+
+TEST_F(Gyrolessd, AnOutputThatIsNotARegularFileIsRefused) {
+  // A FIFO or a device given as --output used to be deleted and replaced by a regular file.
+  const Config cfg = write_config(test::two_cluster_toml("gls"));
+  write_samples(exact_rows(cfg, 4));
+  const fs::path fifo = dir_ / "out.fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  for (const fs::path& out : {fifo, fs::path("/dev/null")}) {
+    const Result r = run_gyrolessd({"--config", config_.string(), "--replay", samples_.string(),
+                                    "--output", out.string()});
+    EXPECT_EQ(r.code, 73) << out << r.output;
+    EXPECT_NE(r.output.find(out.string() + ": refusing to write the output: it exists and is a"),
+              std::string::npos)
+        << r.output;
+  }
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  EXPECT_TRUE(fs::is_character_file("/dev/null"));
+  EXPECT_FALSE(fs::exists(dir_ / "out.fifo.partial"));
+}
+
+TEST_F(Gyrolessd, AConfigurationThatIsNotASmallRegularFileIsRefusedWithoutBlocking) {
+  // --config FIFO used to hang; --config /dev/zero ran out of memory (std::bad_alloc, SIGABRT).
+  write_samples({});
+  const fs::path fifo = dir_ / "config.fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const fs::path big = dir_ / "big.toml";
+  std::ofstream(big) << std::string((1u << 20) + 1, '#');
+  const std::vector<std::pair<fs::path, std::string>> cases = {
+      {fifo, "it is a FIFO, not a regular file"},
+      {"/dev/zero", "it is a character device, not a regular file"},
+      {dir_, "it is a directory, not a regular file"},
+      {big, "larger than the limit of 1048576 bytes"}};
+  for (const auto& [cfg, why] : cases) {
+    const Result r = run_gyrolessd({"--config", cfg.string(), "--replay", samples_.string(),
+                                    "--output", rates_.string()});
+    EXPECT_EQ(r.code, 66) << cfg << r.output;
+    EXPECT_NE(r.output.find(cfg.string() + ": cannot use as configuration file: " + why),
+              std::string::npos)
+        << r.output;
+    EXPECT_FALSE(fs::exists(partial_));
+  }
+}
+
+TEST_F(Gyrolessd, AConfigurationOthersCanWriteIsAWarning) {
+  write_config(test::two_cluster_toml("gls"));
+  write_samples({});
+  ASSERT_EQ(::chmod(config_.c_str(), 0666), 0);
+  const Result r = run_replay();
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("[warning] " + config_.string() +
+                          ": configuration file is writable by its group and others (mode 0666)"),
+            std::string::npos)
+      << r.output;
+  ASSERT_EQ(::chmod(config_.c_str(), 0644), 0);
+  EXPECT_EQ(run_replay().output.find("writable by"), std::string::npos);
 }
 
 TEST_F(Gyrolessd, EmptyInputIsAGoodEmptyResult) {

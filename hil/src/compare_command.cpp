@@ -1,6 +1,7 @@
 // `gyroless-hil compare`: the command line and the files around compare_streams().
 #include "gyroless/hil/capture.hpp"
 #include "gyroless/hil/compare.hpp"
+#include "gyroless/fileio/guard.hpp"
 #include "gyroless/hil/output.hpp"
 #include "gyroless/hil/plot.hpp"
 
@@ -56,6 +57,7 @@ bool open_input(std::ifstream& in, const std::string& path) {
                   std::error_code(errno, std::generic_category()).message());
     return false;
   }
+  fileio::register_input(path);  // no report or plot may replace it
   return true;
 }
 
@@ -202,6 +204,15 @@ int run_compare(const CompareOptions& o, std::FILE* out) {
     std::ifstream truth;
     std::ifstream rates;
     if (!open_input(truth, o.truth_path) || !open_input(rates, o.rates_path)) return kExitNoInput;
+    // No output may replace an input or a special file: all of them are checked before
+    // anything is written.
+    for (const std::string& p : {o.report_path, o.json_path}) {
+      if (p.empty()) continue;
+      if (const std::string why = fileio::output_problem(p); !why.empty()) {
+        spdlog::error("compare: {}", why);
+        return kExitCantCreate;
+      }
+    }
 
     ErrorLog log;
     ReportExtras extras = o.extras;

@@ -7,11 +7,15 @@
 #include "gyroless/hil/simulate.hpp"
 #include "gyroless/hil/study.hpp"
 
+#include "gyroless/core/guarded_main.hpp"
+
 #include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
-int main(int argc, char** argv) {
+namespace {
+
+int hil_main(int argc, char** argv) {
   // Logs go to stderr: stdout stays free for data.
   spdlog::set_default_logger(spdlog::stderr_color_mt("gyroless-hil"));
   spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
@@ -56,4 +60,10 @@ int main(int argc, char** argv) {
   if (run_cmd->parsed()) return gyroless::hil::run_run(run);
   if (decode_cmd->parsed()) return gyroless::hil::run_decode(decode_path, decode_node);
   return gyroless::hil::kExitUsage;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return gyroless::guarded_main("gyroless-hil", [&] { return hil_main(argc, argv); });
 }

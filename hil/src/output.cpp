@@ -11,53 +11,6 @@
 
 namespace gyroless::hil {
 
-AtomicFile::AtomicFile(std::filesystem::path path) : path_(std::move(path)) {
-  temp_ = path_;
-  temp_ += ".tmp." + std::to_string(::getpid());
-  file_ = std::fopen(temp_.c_str(), "wb");
-  if (!file_)
-    throw OutputError("cannot create " + temp_.string() + ": " +
-                      std::error_code(errno, std::generic_category()).message());
-  static constexpr std::size_t kBuffer = 1 << 20;
-  std::setvbuf(file_, nullptr, _IOFBF, kBuffer);
-}
-
-AtomicFile::~AtomicFile() {
-  if (file_) {
-    std::fclose(file_);
-    std::error_code ec;
-    std::filesystem::remove(temp_, ec);
-  }
-}
-
-void AtomicFile::write(std::string_view text) {
-  if (!file_) throw OutputError("write after commit: " + path_.string());
-  if (std::fwrite(text.data(), 1, text.size(), file_) != text.size())
-    throw OutputError("cannot write " + temp_.string() + ": " +
-                      std::error_code(errno, std::generic_category()).message());
-}
-
-void AtomicFile::commit() {
-  if (!file_) return;
-  const bool ok = std::fflush(file_) == 0 && ::fsync(::fileno(file_)) == 0;
-  const int err = errno;
-  const bool closed = std::fclose(file_) == 0;
-  file_ = nullptr;
-  std::error_code ec;
-  if (!ok || !closed) {
-    std::filesystem::remove(temp_, ec);
-    throw OutputError("cannot write " + temp_.string() + ": " +
-                      std::error_code(err, std::generic_category()).message());
-  }
-  std::filesystem::rename(temp_, path_, ec);
-  if (ec) {
-    std::error_code ignored;
-    std::filesystem::remove(temp_, ignored);
-    throw OutputError("cannot rename " + temp_.string() + " to " + path_.string() + ": " +
-                      ec.message());
-  }
-}
-
 void append_number(std::string& out, double v) {
   char buf[32];
   const auto r = std::to_chars(buf, buf + sizeof buf, v);

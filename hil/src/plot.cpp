@@ -72,6 +72,8 @@ std::string render_plots(const std::vector<PlotSpec>& specs,
   if (term.empty())
     return "gnuplot cannot be run or has no png terminal (install gnuplot-nox: scripts/deps.sh)";
   try {
+    // gnuplot writes the PNGs itself: the same rule as for our own outputs, first.
+    for (const PlotSpec& s : specs) fileio::check_output(s.png);
     AtomicFile f(script_path);
     f.write(gnuplot_script(specs, term));
     f.commit();

@@ -1,6 +1,7 @@
 #include "gyroless/hil/replay.hpp"
 
 #include "gyroless/can/candump.hpp"
+#include "gyroless/fileio/guard.hpp"
 #include "gyroless/hil/exit_codes.hpp"
 #include "gyroless/hil/output.hpp"
 #include "gyroless/hil/progress.hpp"
@@ -23,6 +24,7 @@ LoadedLog load_log(const std::string& path) {
     out.open_error = true;
     return out;
   }
+  fileio::register_input(path);  // --json / --sent-log may not replace it
   can::CandumpReader reader(in, path);
   can::LogRecord rec;
   std::string error;

@@ -8,6 +8,7 @@
 #include "gyroless/hil/output.hpp"
 #include "gyroless/hil/process.hpp"
 #include "gyroless/hil/replay.hpp"
+#include "gyroless/fileio/guard.hpp"
 
 #include <CLI/CLI.hpp>
 #include <spdlog/fmt/fmt.h>
@@ -514,6 +515,9 @@ int run_run(const RunOptions& o) {
         throw RunFailure(kExitNoInput, fmt::format("{}: missing (run gyroless-hil simulate "
                                                    "--out {} first)", (sim / f).string(),
                                                    sim.string()));
+    // No output of the run may replace the scenario it runs (--out = --sim, say).
+    for (const char* f : {"samples.log", "config.toml", "truth.csv", "expect.toml", "samples.csv"})
+      fileio::register_input(sim / f);
     std::error_code ec;
     fs::create_directories(out, ec);
     if (ec) throw RunFailure(kExitCantCreate, "cannot create " + out.string() + ": " + ec.message());

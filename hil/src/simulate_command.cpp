@@ -208,7 +208,7 @@ int run_simulate(const SimulateOptions& o) {
     std::error_code ec;
     std::filesystem::create_directories(dir, ec);
     if (ec || !std::filesystem::is_directory(dir))
-      throw OutputError("cannot create output directory " + dir.string() +
+      throw OutputError(OutputError::Kind::kCreate, "cannot create output directory " + dir.string() +
                         (ec ? ": " + ec.message() : std::string()));
 
     sim::Simulator simulator(*sc.trajectory, sc.clusters, sc.errors, sc.seed, sc.trial);

@@ -304,7 +304,7 @@ int run_study(const StudyOptions& o) {
   try {
     std::error_code ec;
     fs::create_directories(out, ec);
-    if (ec) throw OutputError("cannot create " + out.string() + ": " + ec.message());
+    if (ec) throw OutputError(OutputError::Kind::kCreate, "cannot create " + out.string() + ": " + ec.message());
     Progress progress(o.progress);
     const std::size_t steps =
         static_cast<std::size_t>(o.trials) *

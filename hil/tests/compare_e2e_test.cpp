@@ -2,6 +2,8 @@
 // `gyroless-hil simulate` and `gyrolessd --replay`) and checks exit codes, stdout and files.
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -157,6 +159,31 @@ TEST(CompareE2E, BadInputMissingInputAndUnwritableOutput) {
                           d);
   EXPECT_EQ(cant.code, 73);
   EXPECT_NE(cant.err.find("cannot create"), std::string::npos) << cant.err;
+  // A report over an input, or over a FIFO, is refused; the input is untouched.
+  const std::string r_csv = d.file("r.csv");
+  const Result over = hil("compare --truth " + t + " --rates " + r_csv + " --report " + t, d);
+  EXPECT_EQ(over.code, 73);
+  EXPECT_NE(over.err.find(t + ": refusing to write the output: it is the input"), std::string::npos)
+      << over.err;
+  EXPECT_EQ(slurp(t), kTruth);
+  const std::string fifo = d.file("report.fifo");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_EQ(hil("compare --truth " + t + " --rates " + r_csv + " --report " + fifo, d).code, 73);
+  EXPECT_TRUE(fs::is_fifo(fifo));
+}
+
+TEST(RunE2E, AnOutputDirectoryThatIsTheScenarioIsRefused) {
+  // `run --out` = `--sim` would replace the scenario's config.toml with the run's.
+  const TempDir d("run-over-sim");
+  const std::string sim = d.file("sim");
+  ASSERT_EQ(hil("-q simulate --scenario static --duration 0.01 --out " + sim, d).code, 0);
+  const std::string config_before = slurp(fs::path(sim) / "config.toml");
+  const Result r = hil("-q run --offline --no-plots --sim " + sim + " --out " + sim +
+                           " --gyrolessd " GYROLESSD_EXE,
+                       d);
+  EXPECT_EQ(r.code, 73) << r.err;
+  EXPECT_NE(r.err.find("refusing to write the output: it is the input"), std::string::npos) << r.err;
+  EXPECT_EQ(slurp(fs::path(sim) / "config.toml"), config_before);
 }
 
 // The offline chain, exactly as scripts/run-main.sh runs it: without sensor errors GLS recovers

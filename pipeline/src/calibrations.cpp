@@ -1,6 +1,9 @@
 #include "gyroless/pipeline/calibrations.hpp"
 
 #include "gyroless/calibration/calibration_file.hpp"
+#include "gyroless/fileio/read.hpp"
+
+#include <sys/stat.h>
 
 #include <exception>
 #include <string>
@@ -17,6 +20,14 @@ std::vector<ConfigDiagnostic> apply_calibrations(Config& config) {
     d.file = config.source;
     d.line = c.line;
     d.key_path = "cluster[" + std::to_string(i) + "].calibration";
+    if (struct stat info {}; ::stat(c.calibration_file.c_str(), &info) == 0) {
+      if (const std::string why = fileio::permission_warning(info); !why.empty()) {
+        ConfigDiagnostic w = d;
+        w.message = std::string("cluster ") + std::to_string(c.id) + ": calibration file " +
+                    c.calibration_file.string() + " is " + why;
+        config.warnings.push_back(std::move(w));
+      }
+    }
     try {
       const calibration::ClusterCalibration cal =
           calibration::load_calibration(c.calibration_file, c.id);

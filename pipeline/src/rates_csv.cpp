@@ -1,5 +1,7 @@
 #include "gyroless/pipeline/rates_csv.hpp"
 
+#include "gyroless/fileio/guard.hpp"
+
 #include <algorithm>
 #include <cerrno>
 #include <charconv>
@@ -66,6 +68,13 @@ PartialOutputFile::PartialOutputFile(std::filesystem::path final_path, std::stri
     throw OutputError(OutputError::Kind::kCreate,
                       final_.string() + ": cannot create output: is a directory");
   }
+  // Never over an input (the replayed file, the configuration, a calibration file) or a
+  // special file, before anything is written (fileio/guard.hpp).
+  for (const std::filesystem::path& p : {final_, partial_}) {
+    if (std::string why = fileio::output_problem(p); !why.empty()) {
+      throw OutputError(OutputError::Kind::kCreate, why);
+    }
+  }
   file_ = std::fopen(partial_.c_str(), "wb");
   if (file_ == nullptr) {
     throw OutputError(OutputError::Kind::kCreate,
@@ -127,6 +136,9 @@ void PartialOutputFile::close_partial() { close(); }
 
 void PartialOutputFile::commit() {
   close();
+  if (std::string why = fileio::output_problem(final_); !why.empty()) {
+    throw OutputError(OutputError::Kind::kWrite, why + " (the result stays in " + partial_.string() + ")");
+  }
   std::error_code ec;
   std::filesystem::rename(partial_, final_, ec);
   if (ec) {

@@ -1,5 +1,7 @@
 #include "gyroless/pipeline/replay.hpp"
 
+#include "gyroless/fileio/guard.hpp"
+
 #include "gyroless/can/candump.hpp"
 #include "gyroless/pipeline/can_log.hpp"
 #include "gyroless/pipeline/health.hpp"
@@ -131,6 +133,9 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
     const int err = errno;
     return finish(ReplayStatus::kCannotOpenInput, name + ": cannot open: " + std::strerror(err));
   }
+  // No output may replace it (nor the configuration or calibration files, registered when
+  // they were read).
+  fileio::register_input(samples);
 
   const bool candump = is_candump_log(samples);
   std::optional<Output> writer;

@@ -3,6 +3,12 @@
 
 #include <gtest/gtest.h>
 
+#include "gyroless/fileio/guard.hpp"
+
+#include <sys/resource.h>
+
+#include <csignal>
+
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -188,15 +194,38 @@ TEST_F(RatesWriterTest, CannotCreate) {
 }
 
 TEST_F(RatesWriterTest, WriteFailureIsReported) {
-  if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full";
-  // /dev/full accepts the open but fails every write: simulate via a symlink named *.partial.
+  // A real write failure on a regular file: a file-size limit of 64 kB (EFBIG, with SIGXFSZ
+  // ignored). (A special file as the .partial, e.g. a link to /dev/full, is refused outright.)
   const fs::path out = dir_ / "RATES.csv";
-  fs::create_symlink("/dev/full", dir_ / "RATES.csv.partial");
-  RatesCsvWriter w(out);
-  for (int i = 0; i < 100000 && w.write(sample_estimate()); ++i) {
+  rlimit old{};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &old), 0);
+  const auto previous = std::signal(SIGXFSZ, SIG_IGN);
+  rlimit small = old;
+  small.rlim_cur = 64 * 1024;
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
+  {
+    RatesCsvWriter w(out);
+    for (int i = 0; i < 100000 && w.write(sample_estimate()); ++i) {
+    }
+    EXPECT_THROW(w.commit(), OutputError);
   }
-  EXPECT_THROW(w.commit(), OutputError);
+  ::setrlimit(RLIMIT_FSIZE, &old);
+  std::signal(SIGXFSZ, previous);
   EXPECT_FALSE(fs::exists(out));
+}
+
+TEST_F(RatesWriterTest, NeverOverAnInputOrASpecialFile) {
+  const fs::path in = dir_ / "SAMPLES.csv";
+  std::ofstream(in) << "precious\n";
+  fileio::register_input(in);
+  EXPECT_THROW(RatesCsvWriter{in}, OutputError);
+  fs::create_symlink("/dev/full", dir_ / "RATES.csv.partial");
+  EXPECT_THROW(RatesCsvWriter{dir_ / "RATES.csv"}, OutputError);  // the .partial is checked too
+  std::ifstream back(in);
+  std::string line;
+  std::getline(back, line);
+  EXPECT_EQ(line, "precious");
+  fileio::forget_inputs_for_tests();
 }
 
 }  // namespace

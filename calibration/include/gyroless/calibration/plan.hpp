@@ -77,6 +77,7 @@ struct TestPlan {
   ClusterGeometry geometry{};             // nominal cluster geometry
   std::vector<PlanMount> mounts;
   std::vector<PlanSegment> segments;
+  std::string sha256;                     // of the plan file's bytes (parse_plan)
 
   /// "plan.toml:12".
   std::string where(int line) const;
@@ -84,7 +85,8 @@ struct TestPlan {
   std::string describe_segment(std::size_t index) const;
 };
 
-/// Parses a plan file; throws CalibrationError (kInput if unreadable, kPlan if invalid).
+/// Parses a plan file; throws CalibrationError (kInput if unreadable, not a regular file or
+/// larger than fileio::kMaxTextFileBytes; kPlan if invalid).
 TestPlan parse_plan(const std::filesystem::path& file);
 /// Parses plan text; `name` is used in messages.
 TestPlan parse_plan_text(std::string_view text, const std::string& name);

@@ -127,7 +127,12 @@ struct Recording {
   std::vector<SegmentStatistics> segments;  // one per plan segment, plan order
 };
 
-/// Reads a candump log for plan.cluster_id. Throws CalibrationError: kInput (cannot open/read),
+/// Largest recording read_recording() accepts (512 MiB: a 150 s recording at 2000 samples/s is
+/// about 45 MB).
+inline constexpr std::size_t kMaxRecordingBytes = std::size_t{512} << 20;
+
+/// Reads a candump log for plan.cluster_id (a regular file of at most kMaxRecordingBytes).
+/// Throws CalibrationError: kInput (cannot open/read, not a regular file, too large),
 /// kData (no frames of the cluster, frames of other clusters only, segments with too few
 /// samples or too many rejected / saturated frames; the message names them by plan file:line
 /// and the first candump line). Warnings (some rejected frames, encoder and plan rates

@@ -92,25 +92,6 @@ struct ClusterConfig {
   int line{0};               // line of the [[cluster]] header (for messages)
 };
 
-/// The whole configuration file.
-struct Config {
-  std::string source;             // the file it was read from (as given), for messages
-  Method method{Method::kGLS};    // [estimator] method
-  EstimatorOptions estimator;     // [estimator] limits + [sensor] uncertainties
-  FusionOptions fusion;           // [estimator] fusion, outlier_chi2
-  CanConfig can;                  // [can] (optional: all defaults)
-  DaemonConfig daemon;            // [daemon] (optional: all defaults)
-  std::vector<ClusterConfig> clusters;  // in file order; at least one, ids unique
-
-  /// The cluster with this id, or nullptr.
-  const ClusterConfig* find_cluster(std::uint16_t id) const noexcept;
-  /// What can::SampleIntake needs per cluster (configuration order): id, scale, and the drive
-  /// frequencies for the phase check (0 when [can] phase_check is false).
-  std::vector<can::ClusterSpec> intake_specs() const;
-  /// RateOutput options with clusters_configured filled in.
-  can::RateOutputOptions rate_output_options() const noexcept;
-};
-
 /// One problem found in a configuration file.
 struct ConfigDiagnostic {
   std::string file;      // the path as given
@@ -121,6 +102,29 @@ struct ConfigDiagnostic {
 
   /// "config.toml:14:1: cluster[2].spacing_m: must be > 0"
   std::string to_string() const;
+};
+
+/// The whole configuration file.
+struct Config {
+  std::string source;             // the file it was read from (as given), for messages
+  Method method{Method::kGLS};    // [estimator] method
+  EstimatorOptions estimator;     // [estimator] limits + [sensor] uncertainties
+  FusionOptions fusion;           // [estimator] fusion, outlier_chi2
+  CanConfig can;                  // [can] (optional: all defaults)
+  DaemonConfig daemon;            // [daemon] (optional: all defaults)
+  std::vector<ClusterConfig> clusters;  // in file order; at least one, ids unique
+  /// Things worth a warning that do not make the file invalid: the file (or a calibration file
+  /// it names, apply_calibrations) is writable by others than its owner, or owned by neither
+  /// root nor this process's user (sshd's StrictModes). The daemon logs them.
+  std::vector<ConfigDiagnostic> warnings;
+
+  /// The cluster with this id, or nullptr.
+  const ClusterConfig* find_cluster(std::uint16_t id) const noexcept;
+  /// What can::SampleIntake needs per cluster (configuration order): id, scale, and the drive
+  /// frequencies for the phase check (0 when [can] phase_check is false).
+  std::vector<can::ClusterSpec> intake_specs() const;
+  /// RateOutput options with clusters_configured filled in.
+  can::RateOutputOptions rate_output_options() const noexcept;
 };
 
 /// Thrown by load_config / parse_config with every diagnostic found (never empty).
@@ -140,7 +144,9 @@ class ConfigError : public std::runtime_error {
   std::vector<ConfigDiagnostic> diagnostics_;
 };
 
-/// Reads and validates a configuration file. Throws ConfigError.
+/// Reads and validates a configuration file. Throws ConfigError: kCannotOpen when the file
+/// cannot be opened or read, is not a regular file (a FIFO, a device: it is opened without
+/// blocking and refused) or is larger than fileio::kMaxTextFileBytes (1 MiB).
 Config load_config(const std::filesystem::path& file);
 
 /// Parses configuration text; `source_name` is used in diagnostics. Throws ConfigError.

@@ -5,6 +5,7 @@
 #include "gyroless/can/intake.hpp"
 #include "gyroless/core/sensor_model.hpp"
 #include "gyroless/core/types.hpp"
+#include "gyroless/fileio/atomic_file.hpp"
 #include "gyroless/sim/cluster_layout.hpp"
 
 #include <cstdio>
@@ -16,31 +17,10 @@
 
 namespace gyroless::hil {
 
-/// I/O failure (exit code 74).
-class OutputError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-/// Writes `path` atomically: the data go to a temporary file beside it, which commit() flushes,
-/// syncs and renames over `path`. Destroyed without commit(), the temporary is removed.
-class AtomicFile {
- public:
-  explicit AtomicFile(std::filesystem::path path);
-  ~AtomicFile();
-  AtomicFile(const AtomicFile&) = delete;
-  AtomicFile& operator=(const AtomicFile&) = delete;
-
-  void write(std::string_view text);
-  void commit();
-  const std::filesystem::path& path() const noexcept { return path_; }
-  const std::filesystem::path& temp_path() const noexcept { return temp_; }
-
- private:
-  std::filesystem::path path_;
-  std::filesystem::path temp_;
-  std::FILE* file_{nullptr};
-};
+/// Outputs are written atomically and never over an input or a special file
+/// (gyroless/fileio/atomic_file.hpp); a write failure or refusal is a WriteError.
+using OutputError = fileio::WriteError;
+using fileio::AtomicFile;
 
 /// Shortest decimal text that parses back to exactly v (std::to_chars).
 void append_number(std::string& out, double v);
