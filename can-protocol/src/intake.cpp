@@ -136,6 +136,14 @@ IntakeResult SampleIntake::push(const Frame& frame, Sample& out) noexcept {
       ++cluster_counters_[index].abandoned;
     }
     if (sr.reject != Reject::kNone) return reject(index, id, sr.reject);
+    if (sr.abandoned) {
+      // A new segment 0 abandoned a partial payload: that sample's later segments are missing.
+      IntakeResult r = reject(index, id, Reject::kSegmentMissing);
+      r.disposition = Disposition::kPending;
+      r.reject = Reject::kNone;
+      r.abandoned_partial = true;
+      return r;
+    }
     if (!sr.complete) return {Disposition::kPending, Reject::kNone, id, true};
     const Reject r = decode_sample_payload(id, slot.reassembler.payload(), payload);
     if (r != Reject::kNone) return reject(index, id, r);

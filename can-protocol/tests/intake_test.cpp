@@ -481,6 +481,23 @@ TEST_F(Intake, PhaseCheckToleratesASmallGapAndRealJitter) {
   expect_sample(push_fd(1, sample(50)), 1, sample(50));
 }
 
+TEST_F(Intake, RepeatedSegmentZeroFramesAreAllCounted) {
+  // 1000 segment-0 frames of different samples, never completed: each one abandons the
+  // previous partial payload, counted as a segment-missing rejection (they used to vanish:
+  // neither rejected nor missing). Identical repeats are duplicates.
+  for (std::uint32_t k = 0; k < 1000; ++k) {
+    const IntakeResult r = push(test::segments(1, sample(k))[0]);
+    EXPECT_EQ(r.disposition, Disposition::kPending);
+    EXPECT_EQ(r.abandoned_partial, k > 0);
+  }
+  EXPECT_EQ(intake.counters().rejected[Reject::kSegmentMissing], 999u);
+  EXPECT_EQ(intake.counters().abandoned, 999u);
+  const Frame same = test::segments(1, sample(2000))[0];
+  ASSERT_EQ(push(same).disposition, Disposition::kPending);  // abandons sample 999's
+  for (int i = 0; i < 1000; ++i) expect_reject(push(same), Reject::kSegmentDuplicate);
+  EXPECT_EQ(intake.counters().rejected_total(), 1000u + 1000u);
+}
+
 TEST_F(Intake, ResetForgetsSequenceAndPartialPayloads) {
   expect_sample(push_fd(1, sample(10)), 1, sample(10));
   const std::uint64_t before = out.timestamp_us;

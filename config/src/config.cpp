@@ -699,6 +699,9 @@ void parse_can(TableReader& r, Config& cfg) {
   if (auto v = r.boolean("reject_sensor_fault", Need::kOptional)) {
     c.intake.reject_sensor_fault = *v;
   }
+  if (auto v = r.integer("receive_buffer_bytes", Need::kOptional, 4096, 64 << 20)) {
+    c.receive_buffer_bytes = static_cast<int>(*v);
+  }
   parse_adc(r, c.adc);
 }
 

@@ -43,12 +43,14 @@ Engine::Engine(const Config& config, LiveCounters& counters, OutputSink& sink,
       health_(config_),
       stale_(config_.clusters.size(), 0),
       started_(now),
-      next_health_(now) {
+      health_grid_(config_.can.health_period_s) {
+  health_grid_.start(now);
   if (previous != nullptr) {
     if (same_output(previous->rates_.options(), rates_.options())) rates_ = previous->rates_;
     if (previous->config_.can.output.node_id == config_.can.output.node_id) {
       health_out_ = previous->health_out_;
-      next_health_ = previous->next_health_;
+      // The new period runs from the next health frame the old grid had scheduled.
+      health_grid_.start(previous->next_health());
     }
   }
 }
@@ -70,6 +72,10 @@ can::IntakeResult Engine::on_frame(const can::Frame& frame, double now) noexcept
   ++counters_.frames_in;
   can::Sample sample;
   const can::IntakeResult r = intake_.push(frame, sample);
+  if (r.abandoned_partial) {
+    counters_.rejected.add(can::Reject::kSegmentMissing);
+    if (observer_ != nullptr) observer_->rejected(r.cluster_id, can::Reject::kSegmentMissing);
+  }
   switch (r.disposition) {
     case can::Disposition::kIgnored: ++counters_.ignored; break;
     case can::Disposition::kPending: break;
@@ -199,7 +205,7 @@ void Engine::on_tick(double now) noexcept {
     last_state_ = st;
     if (observer_ != nullptr) observer_->state_changed(st);
   }
-  if (now >= next_health_) send_health(now);
+  if (health_grid_.due(now)) send_health(now);
 }
 
 void Engine::flush(double now) noexcept {
@@ -222,11 +228,8 @@ void Engine::send_health(double now, const can::DaemonState* state_override) noe
   sink_.begin_burst();
   sink_.send(f);
   ++counters_.health_frames;
-  // Keep the grid: t0 + k * period.
-  const double period = config_.can.health_period_s;
-  if (next_health_ <= now) {
-    next_health_ += period * std::floor((now - next_health_) / period + 1.0);
-  }
+  // Keep the grid t0 + k * period (a period without a tick is skipped, not made up).
+  if (health_grid_.due(now)) health_grid_.advance(now);
 }
 
 }  // namespace gyroless

@@ -77,7 +77,7 @@ socketcan::Options input_options(const Config& cfg) {
   o.error_mask = kErrorMask;
   o.timestamps = socketcan::Timestamps::kSocket;
   o.rx_overflow_counter = true;
-  o.receive_buffer_bytes = 1 << 20;  // ~1000 frames of slack (capped by rmem_max if unprivileged)
+  o.receive_buffer_bytes = cfg.can.receive_buffer_bytes;  // capped by rmem_max if unprivileged
   o.batch_capacity = kBatch;
   return o;
 }
@@ -100,6 +100,8 @@ struct Port {
   bool up{false};
   double next_check{0.0};
   double last_error_log{-1e9};
+  double last_error_frame_log{-1e9};
+  std::uint64_t unlogged_errors{0};  // error frames since the last error-frame log line
 };
 
 std::string rejected_by_kind(const can::RejectCounters& r) {
@@ -198,15 +200,20 @@ class Live final : public OutputSink, public EngineObserver {
 
  private:
   bool open_port(Port& p, const Config& cfg, std::string* why);
+  void report_receive_buffer(const Port& p, const Config& cfg);
+  void collect_overflow(Port& p, double now, bool refresh);
   void add_to_epoll(Port& p, std::uint64_t tag);
   void mark_down(Port& p, int err, double now);
   void check_links(double now);
-  void read_port(std::size_t index);
+  bool read_port(std::size_t index);
+  void drain_inputs();
   void error_frame(Port& p, const can::Frame& f, double now);
+  void summarise_errors(Port& p, double now);
   void on_signal();
   void reload();
   void on_tick_timer();
   void arm_deadline();
+  double arm_tick();
   void log_stats(double now, bool final_line = false);
   void set_status(const std::string& s);
   std::string describe_ports() const;
@@ -260,7 +267,41 @@ bool Live::open_port(Port& p, const Config& cfg, std::string* why) {
   }
   p.sock = std::move(*r.socket);
   p.up = true;
+  if (p.input) report_receive_buffer(p, cfg);
   return true;
+}
+
+void Live::report_receive_buffer(const Port& p, const Config& cfg) {
+  // The kernel doubles what it is asked for; without CAP_NET_ADMIN it caps the request at
+  // net.core.rmem_max (SO_RCVBUF), silently.
+  const long asked = 2L * cfg.can.receive_buffer_bytes;
+  const int granted = p.sock.receive_buffer_bytes();
+  if (granted < 0) return;
+  if (granted >= asked) {
+    log_.info("{}: receive buffer {} bytes ([can] receive_buffer_bytes = {}, doubled by the kernel)",
+              p.iface, granted, cfg.can.receive_buffer_bytes);
+    return;
+  }
+  log_.warn("{}: receive buffer {} bytes, less than the {} asked for ([can] receive_buffer_bytes = "
+            "{}, doubled by the kernel): net.core.rmem_max caps it without CAP_NET_ADMIN. A stall "
+            "of the daemon loses frames {:.1f} times sooner; install /usr/lib/sysctl.d/"
+            "60-gyroless.conf (the package does) or raise net.core.rmem_max (docs/daemon.md)",
+            p.iface, granted, asked, cfg.can.receive_buffer_bytes,
+            static_cast<double>(asked) / static_cast<double>(std::max(granted, 1)));
+}
+
+void Live::collect_overflow(Port& p, double now, bool refresh) {
+  // SO_RXQ_OVFL comes with frames queued after the drops; at the end of a burst only a fresh
+  // read of the counter (SO_MEMINFO) sees the last ones.
+  if (refresh) p.sock.refresh_overflow();
+  const std::uint32_t lost = p.sock.take_new_overflow();
+  if (lost == 0) return;
+  counters_.rx_overflow += lost;
+  if (now - p.last_error_log >= kErrorLogPeriodS) {
+    p.last_error_log = now;
+    log_.warn("{}: the kernel dropped {} received frame(s): receive queue full ({} so far)", p.iface,
+              lost, counters_.rx_overflow);
+  }
 }
 
 void Live::add_to_epoll(Port& p, std::uint64_t tag) {
@@ -395,16 +436,33 @@ void Live::error_frame(Port& p, const can::Frame& f, double now) {
   if (cls & CAN_ERR_ACK) what += " no-ack";
   if (cls & CAN_ERR_BUSERROR) what += " bus-error";
   if (cls & (CAN_ERR_BUSOFF | CAN_ERR_RESTARTED)) engine_->abandon_partial_payloads();
-  if (now - p.last_error_log >= kErrorLogPeriodS || (cls & (CAN_ERR_BUSOFF | CAN_ERR_RESTARTED))) {
-    p.last_error_log = now;
+  // The first error frame is logged at once, then at most one line per kErrorLogPeriodS: the
+  // frames in between are summarised (a bus that goes bus-off 1000 times logs a few lines).
+  if (now - p.last_error_frame_log >= kErrorLogPeriodS) {
+    p.last_error_frame_log = now;
     log_.warn("{}: error frame:{} (class 0x{:03X}); {} error frames so far ({} bus-off, {} "
-              "controller, {} restarts)",
+              "controller, {} restarts){}",
               p.iface, what, cls, counters_.error_frames, counters_.bus_off, counters_.controller,
-              counters_.restarted);
+              counters_.restarted,
+              p.unlogged_errors > 0 ? fmt::format(", {} not logged since the last line", p.unlogged_errors)
+                                    : std::string());
+    p.unlogged_errors = 0;
+  } else {
+    ++p.unlogged_errors;
   }
 }
 
-void Live::read_port(std::size_t index) {
+void Live::summarise_errors(Port& p, double now) {
+  if (p.unlogged_errors == 0 || now - p.last_error_frame_log < kErrorLogPeriodS) return;
+  p.last_error_frame_log = now;
+  log_.warn("{}: {} more error frame(s) in the last {} s; {} so far ({} bus-off, {} controller, "
+            "{} restarts)",
+            p.iface, p.unlogged_errors, kErrorLogPeriodS, counters_.error_frames, counters_.bus_off,
+            counters_.controller, counters_.restarted);
+  p.unlogged_errors = 0;
+}
+
+bool Live::read_port(std::size_t index) {
   Port& p = inputs_[index];
   for (int b = 0; b < kMaxBatchesPerWake && p.up; ++b) {
     const socketcan::ReceiveResult r = p.sock.receive(batch_);
@@ -418,7 +476,7 @@ void Live::read_port(std::size_t index) {
         p.last_error_log = now;
         log_.error("{}: receive: {}", p.iface, std::strerror(r.errnum));
       }
-      return;
+      return false;
     }
     for (std::size_t i = 0; i < r.count; ++i) {
       const can::Frame& f = batch_[i].frame;
@@ -428,15 +486,20 @@ void Live::read_port(std::size_t index) {
         engine_->on_frame(f, now);
       }
     }
-    if (const std::uint32_t lost = p.sock.take_new_overflow(); lost > 0) {
-      counters_.rx_overflow += lost;
-      if (now - p.last_error_log >= kErrorLogPeriodS) {
-        p.last_error_log = now;
-        log_.warn("{}: the kernel dropped {} received frame(s): receive queue full ({} so far)",
-                  p.iface, lost, counters_.rx_overflow);
-      }
+    collect_overflow(p, now, false);
+    if (r.count < batch_.size()) return false;
+  }
+  return p.up;  // the batch limit, not an empty queue, ended this turn
+}
+
+void Live::drain_inputs() {
+  // At the stop, frames already queued are processed, not dropped unread: every frame sent
+  // before SIGTERM is counted (used, rejected or lost). Bounded: a flooded bus cannot keep the
+  // daemon from stopping.
+  constexpr int kMaxTurns = 256;  // x 16 batches x 64 frames
+  for (std::size_t i = 0; i < inputs_.size(); ++i) {
+    for (int turn = 0; turn < kMaxTurns && read_port(i); ++turn) {
     }
-    if (r.count < batch_.size()) return;
   }
 }
 
@@ -453,6 +516,8 @@ void Live::arm_deadline() {
 }
 
 void Live::log_stats(double now, bool final_line) {
+  for (Port& p : inputs_)
+    if (p.up) collect_overflow(p, now, true);
   const LiveCounters& c = counters_;
   const LiveCounters& p = stats_prev_;
   const double dt = std::max(now - stats_t_, 1e-9);
@@ -495,6 +560,7 @@ void Live::on_tick_timer() {
   const double now = monotonic_s();
   if (options_.test_stall_after_s >= 0.0 && now - start_ >= options_.test_stall_after_s) stall();
   engine_->on_tick(now);
+  for (Port& p : inputs_) summarise_errors(p, now);
   if (now >= next_link_check_) {
     next_link_check_ = now + kLinkCheckS;
     check_links(now);
@@ -507,6 +573,21 @@ void Live::on_tick_timer() {
     next_stats_ = now + config_.daemon.stats_period_s;
     log_stats(now);
   }
+}
+
+double Live::arm_tick() {
+  // Often enough for the stale timeout, the health period and the watchdog: a quarter of the
+  // shortest (the watchdog ping period halved), at most 0.1 s, at least 1 ms.
+  double tick = std::min({0.1, config_.can.stale_timeout_s / 4.0, config_.can.health_period_s / 4.0});
+  if (ping_period_ > 0.0) tick = std::min(tick, ping_period_ / 2.0);
+  tick = std::max(tick, 0.001);
+  itimerspec its{};
+  const auto tick_ns = static_cast<long>(tick * 1e9);
+  its.it_interval.tv_sec = tick_ns / 1'000'000'000;
+  its.it_interval.tv_nsec = tick_ns % 1'000'000'000;
+  its.it_value = its.it_interval;
+  ::timerfd_settime(tick_fd_, 0, &its, nullptr);
+  return tick;
 }
 
 void Live::reload() {
@@ -590,8 +671,10 @@ void Live::reload() {
   config_ = std::move(next);
   armed_deadline_ = -1.0;
   ++counters_.reloads;
-  log_.info("reload: {} with {} cluster(s), method {}, {}", options_.config_path,
-            config_.clusters.size(), to_string(config_.method), describe_ports());
+  // The tick follows the new stale timeout and health period.
+  const double tick = arm_tick();
+  log_.info("reload: {} with {} cluster(s), method {}, {}; tick {} ms", options_.config_path,
+            config_.clusters.size(), to_string(config_.method), describe_ports(), tick * 1e3);
   set_status("reloaded: " + describe_ports());
   notifier_.ready();
 }
@@ -684,19 +767,11 @@ int Live::run() {
   // notify: READY=1 now that every socket is bound; WATCHDOG=1 at half the interval, from
   // the tick handler (a stalled loop stops pinging).
   notifier_ = SdNotifier::from_environment();
-  double tick = std::min({0.1, config_.can.stale_timeout_s / 4.0, config_.can.health_period_s / 4.0});
   if (notifier_.watchdog_enabled()) {
     ping_period_ = static_cast<double>(notifier_.watchdog_interval().count()) * 1e-6 / 2.0;
-    tick = std::min(tick, ping_period_ / 2.0);
     log_.info("systemd watchdog: {} s, pinging every {} s", ping_period_ * 2.0, ping_period_);
   }
-  tick = std::max(tick, 0.001);
-  itimerspec its{};
-  const auto tick_ns = static_cast<long>(tick * 1e9);
-  its.it_interval.tv_sec = tick_ns / 1'000'000'000;
-  its.it_interval.tv_nsec = tick_ns % 1'000'000'000;
-  its.it_value = its.it_interval;
-  ::timerfd_settime(tick_fd_, 0, &its, nullptr);
+  const double tick = arm_tick();
   next_stats_ = monotonic_s() + config_.daemon.stats_period_s;
 
   log_.info("live: {} cluster(s), method {}, fusion {}, {}; deadline {} s, stale {} s, output "
@@ -749,6 +824,7 @@ int Live::run() {
   const double now = monotonic_s();
   notifier_.stopping();
   set_status("stopping");
+  drain_inputs();
   engine_->flush(now);
   const can::DaemonState stopping = can::DaemonState::kStopping;
   engine_->send_health(now, &stopping);

@@ -22,7 +22,7 @@ CanLogWriter::CanLogWriter(std::filesystem::path final_path, const Config& confi
       rates_(config.rate_output_options()),
       health_(config.can.output.node_id),
       iface_(config.can.output_iface()),
-      period_s_(config.can.health_period_s),
+      health_grid_(config.can.health_period_s),
       clusters_(config.clusters.size()) {}
 
 bool CanLogWriter::put(std::uint64_t ts, const can::Frame& f) noexcept {
@@ -50,13 +50,9 @@ bool CanLogWriter::write_health(double t, can::Health page,
   // entries has one entry per configured cluster (clusters_ of them).
   const can::Frame f =
       encode_health_page(health_, page, entries.first(std::min(entries.size(), clusters_)));
-  if (!have_health_) {
-    have_health_ = true;
-    next_health_t_ = t + period_s_;
-  } else {
-    // Keep the grid: t0 + k * period, skipping periods without estimates.
-    while (next_health_t_ <= t) next_health_t_ += period_s_;
-  }
+  // The grid t0 + k * period from the first health frame on, skipping periods without
+  // estimates.
+  health_grid_.advance(t);
   if (!put(log_timestamp_us(t), f)) return false;
   ++health_frames_;
   return true;

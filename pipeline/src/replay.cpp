@@ -183,10 +183,10 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
   };
 
   // One good sample into the pipeline; `where` is "file:line" for messages.
-  const auto push = [&](std::uint16_t cluster, double t, const Channels& y, const Vec3* phase,
+  // `phase`: the frame's (candump), or the configuration's at the row's exact time (CSV).
+  const auto push = [&](std::uint16_t cluster, double t, const Channels& y, const Vec3& phase,
                         std::uint64_t line, const auto& where) {
-    const auto pushed = phase != nullptr ? pipeline.push(cluster, t, y, *phase)
-                                         : pipeline.push(cluster, t, y);
+    const auto pushed = pipeline.push(cluster, t, y, phase);
     switch (pushed.status) {
       case PushStatus::kAccepted: {
         ++result.rows;
@@ -200,9 +200,8 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
         break;
       }
       case PushStatus::kTimeBackwards:
-        run.bad_row(where() + ": " + (phase != nullptr ? "cluster " + std::to_string(cluster) +
-                                                             ": "
-                                                       : std::string("column t: ")) +
+        run.bad_row(where() + ": " + (candump ? "cluster " + std::to_string(cluster) + ": "
+                                              : std::string("column t: ")) +
                     "time going backwards: t = " + format_time(t) + " s after t = " +
                     (have_t ? format_time(last_t) : std::string("?")) + " s");
         break;
@@ -245,12 +244,18 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
         continue;
       }
       const can::IntakeResult r = intake->push(record.frame, sample);
+      if (r.abandoned_partial) {
+        run.bad_row(where() + ": cluster " + std::to_string(r.cluster_id) +
+                    ": a new segment 0 abandons the partly received sample before it: " +
+                    can::reject_name(can::Reject::kSegmentMissing) + " (" +
+                    can::to_string(can::Reject::kSegmentMissing) + ")");
+      }
       if (r.disposition == can::Disposition::kRejected) {
         run.bad_row(where() + ": cluster " + std::to_string(r.cluster_id) +
                     ": rejected frame: " + can::reject_name(r.reject) + " (" +
                     can::to_string(r.reject) + ")");
       } else if (r.disposition == can::Disposition::kSample) {
-        push(sample.cluster_id, sample.t, sample.y, &sample.phase_rad, reader.line(), where);
+        push(sample.cluster_id, sample.t, sample.y, sample.phase_rad, reader.line(), where);
       }
       if (writer->file().failed()) break;
     }
@@ -280,7 +285,14 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
         run.bad_row(error);
         continue;
       }
-      push(row.cluster, row.t, row.y, nullptr, row.line, where);
+      // The drive phase from the exact time: 2 pi f t of a double t = 1.7e9 s (an epoch time)
+      // would be 1.5e-3 rad off at 1 kHz (core/split_time.hpp).
+      const ClusterConfig* c = config.find_cluster(row.cluster);
+      if (c == nullptr) {  // (the reader rejects unknown clusters already)
+        run.bad_row(where() + ": column cluster: unknown cluster id " + std::to_string(row.cluster));
+        continue;
+      }
+      push(row.cluster, row.t, row.y, c->geometry.phase_at(row.time), row.line, where);
       if (writer->file().failed()) break;
     }
     result.lines = reader.line();

@@ -95,6 +95,8 @@ bool SamplesCsvReader::parse_row(std::string_view line, SampleRow& row, std::str
       error = where() + number_error("t", f, e);
       return false;
     }
+    const std::optional<SplitTime> split = SplitTime::from_decimal(f);
+    row.time = split ? *split : SplitTime::from_seconds(row.t);
   }
   // cluster
   {

@@ -2,6 +2,7 @@
 // shared health bookkeeping and the output averager.
 #include "gyroless/pipeline/decimate.hpp"
 #include "gyroless/pipeline/health.hpp"
+#include "gyroless/pipeline/period_grid.hpp"
 #include "gyroless/pipeline/pipeline.hpp"
 
 #include "test_support.hpp"
@@ -9,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
 
 namespace gyroless {
 namespace {
@@ -88,6 +90,31 @@ Estimate est(double t, double w, Quality q, std::uint32_t flags = 0, int cluster
   e.flags = flags;
   e.clusters = clusters;
   return e;
+}
+
+TEST(PeriodGrid, GridTimesAreComputedNotAccumulated) {
+  // Samples every 0.5 ms, a health period of 10 ms: a frame on each sample at k * 10 ms. Adding
+  // 0.01 up gave 0.030000000000000002, and the frame of 0.03 came one sample late.
+  PeriodGrid g(0.01);
+  std::vector<int> at;
+  for (int k = 0; k < 2001; ++k) {
+    const double t = k * 0.0005;
+    if (g.due(t)) {
+      at.push_back(k);
+      g.advance(t);
+    }
+  }
+  ASSERT_EQ(at.size(), 101u);  // 0 .. 1 s
+  for (std::size_t i = 0; i < at.size(); ++i) EXPECT_EQ(at[i], static_cast<int>(20 * i)) << i;
+  // A gap skips the periods without an event and keeps the grid.
+  PeriodGrid h(0.01);
+  h.start(1.0);
+  EXPECT_TRUE(h.due(1.0));
+  h.advance(1.0);
+  EXPECT_FALSE(h.due(1.0099));
+  EXPECT_TRUE(h.due(1.0537));
+  h.advance(1.0537);
+  EXPECT_DOUBLE_EQ(h.next(), 1.06);
 }
 
 TEST(EstimateAverager, EveryOnePassesThrough) {

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -83,6 +84,79 @@ TEST_F(ReplayTest, GoodInputIsRenamedToTheFinalName) {
   ASSERT_EQ(r.clusters.size(), 2u);
   EXPECT_EQ(r.clusters[1].samples, 10u);
   EXPECT_GE(r.elapsed_s, 0.0);
+}
+
+std::vector<double> numbers(const std::string& row) {
+  std::vector<double> out;
+  std::stringstream ss(row);
+  std::string f;
+  while (std::getline(ss, f, ',')) out.push_back(std::strtod(f.c_str(), nullptr));
+  return out;
+}
+
+TEST_F(ReplayTest, UnixEpochTimesKeepTheDrivePhaseExact) {
+  // The same samples with t + 1 700 000 000 s: a double holds such a t to 2.4e-7 s, and
+  // 2 pi f t lost 1.5e-3 rad of drive phase (RMS p 0.12 -> 0.48 rad/s with noise). With the
+  // time split exactly from the text, the estimates are the same at either origin.
+  const auto rows = good_rows(200);
+  std::vector<std::string> epoch;
+  for (const std::string& r : rows) {
+    ASSERT_EQ(r.rfind("0", 0), 0u) << r;  // t < 1: "0.xxx" or "0,"
+    const std::size_t comma = r.find(',');
+    const std::string t = r.substr(0, comma);
+    epoch.push_back("1700000000" + (t == "0" ? std::string() : t.substr(1)) + r.substr(comma));
+  }
+  const fs::path a = dir_ / "a.csv";
+  const fs::path b = dir_ / "b.csv";
+  fs::rename(write_samples(rows), a);
+  fs::rename(write_samples(epoch), b);
+  ASSERT_EQ(replay(cfg_, a, dir_ / "a.rates.csv").status, ReplayStatus::kOk);
+  ASSERT_EQ(replay(cfg_, b, dir_ / "b.rates.csv").status, ReplayStatus::kOk);
+  const auto ra = lines_of(dir_ / "a.rates.csv");
+  const auto rb = lines_of(dir_ / "b.rates.csv");
+  ASSERT_EQ(ra.size(), rb.size());
+  double worst = 0.0;
+  for (std::size_t i = 1; i < ra.size(); ++i) {
+    const auto x = numbers(ra[i]);
+    const auto y = numbers(rb[i]);
+    EXPECT_NEAR(y[0] - 1.7e9, x[0], 3e-7) << i;  // the time itself: a double's resolution
+    for (std::size_t c = 1; c <= 3; ++c) worst = std::max(worst, std::abs(x[c] - y[c]));
+    EXPECT_EQ(x[15], y[15]) << i;  // flags
+  }
+  // Exact data: round-off only (a 1.5e-3 rad phase error costs ~1 rad/s here).
+  EXPECT_LT(worst, 1e-6);
+}
+
+TEST(SplitTime, DecimalTextIsSplitExactly) {
+  const auto t = SplitTime::from_decimal("1700000000.000500");
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->whole_s, 1700000000);
+  EXPECT_DOUBLE_EQ(t->frac_s, 0.0005);
+  const auto n = SplitTime::from_decimal("-0.25");
+  ASSERT_TRUE(n);
+  EXPECT_EQ(n->whole_s, -1);
+  EXPECT_DOUBLE_EQ(n->frac_s, 0.75);
+  EXPECT_FALSE(SplitTime::from_decimal("1.7e9"));
+  EXPECT_FALSE(SplitTime::from_decimal("nan"));
+  EXPECT_FALSE(SplitTime::from_decimal("1."));
+  EXPECT_EQ(SplitTime::from_decimal("12")->whole_s, 12);
+  // The phase: frac(f t) at 1.7e9 s equals frac(f * fraction) for an integer f, and for a
+  // non-integer f it matches an exact long-double reference to 1e-12 turns.
+  EXPECT_NEAR(phase_turns(1000.0, *t), 0.5, 1e-12);
+  // Exact reference: f = m 2^e (m a 53-bit integer) times the whole seconds in 128-bit integers.
+  const double f = 1000.3;
+  int e = 0;
+  const double mant = std::frexp(f, &e);
+  __extension__ using i128 = __int128;
+  const auto m = static_cast<i128>(std::ldexp(mant, 53));
+  const int shift = 53 - e;  // f = m / 2^shift
+  const i128 product = m * static_cast<i128>(1700000000);
+  const i128 one = static_cast<i128>(1) << shift;
+  const double whole_part = static_cast<double>(static_cast<long double>(product % one) /
+                                                static_cast<long double>(one));
+  double ref = whole_part + f * 0.0005;
+  ref -= std::floor(ref);
+  EXPECT_NEAR(phase_turns(f, *t), ref, 1e-12);
 }
 
 TEST_F(ReplayTest, BadRowsAreReportedAndTheGoodOnesKept) {

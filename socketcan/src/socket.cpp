@@ -6,6 +6,7 @@
 
 #include <fcntl.h>
 #include <linux/can/raw.h>
+#include <linux/sock_diag.h>
 #include <linux/errqueue.h>
 #include <net/if_arp.h>
 #include <linux/net_tstamp.h>
@@ -16,6 +17,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cstring>
 #include <utility>
@@ -370,13 +372,38 @@ ReceiveResult Socket::receive(std::span<ReceivedFrame> out) noexcept {
       } else if (c->cmsg_type == SO_RXQ_OVFL) {
         std::uint32_t drops = 0;
         std::memcpy(&drops, CMSG_DATA(c), sizeof drops);
-        overflow_ = drops;
+        note_drops(drops);
       }
     }
     rf.overflow = overflow_;
   }
   res.count = count;
   return res;
+}
+
+void Socket::note_drops(std::uint32_t drops) noexcept {
+  // One counter seen at different times (a frame carries its value when it was queued): keep
+  // the newest, wrap-safe.
+  if (static_cast<std::int32_t>(drops - overflow_) > 0) overflow_ = drops;
+}
+
+bool Socket::refresh_overflow() noexcept {
+  if (fd_ < 0) return false;
+  std::array<std::uint32_t, SK_MEMINFO_VARS> mem{};
+  socklen_t len = sizeof mem;
+  if (::getsockopt(fd_, SOL_SOCKET, SO_MEMINFO, mem.data(), &len) != 0 ||
+      len < static_cast<socklen_t>((SK_MEMINFO_DROPS + 1) * sizeof(std::uint32_t))) {
+    return false;
+  }
+  note_drops(mem[SK_MEMINFO_DROPS]);
+  return true;
+}
+
+int Socket::receive_buffer_bytes() const noexcept {
+  int v = 0;
+  socklen_t len = sizeof v;
+  if (fd_ < 0 || ::getsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &v, &len) != 0) return -1;
+  return v;
 }
 
 std::uint32_t Socket::take_new_overflow() noexcept {

@@ -96,6 +96,11 @@ struct IntakeResult {
   Reject reject{Reject::kNone};
   std::uint16_t cluster_id{0};  // from the identifier (sample and segment frames)
   bool known_cluster{false};
+  /// This frame (a segment 0) abandoned the cluster's partly received classic payload: that
+  /// sample is lost, and counted as one `segment-missing` rejection besides this frame's own
+  /// disposition (a stream of segment-0 frames that never complete is counted, not dropped
+  /// unseen).
+  bool abandoned_partial{false};
 };
 
 struct ClusterIntakeCounters {
@@ -118,7 +123,7 @@ struct IntakeCounters {
   std::uint64_t error_frames{0}; // SocketCAN error frames (also counted in ignored)
   std::uint64_t samples{0};      // good samples out
   std::uint64_t missing{0};      // samples lost (counter gaps, all clusters)
-  std::uint64_t abandoned{0};    // classic payloads abandoned part-way
+  std::uint64_t abandoned{0};    // classic payloads abandoned part-way (also rejections)
   RejectCounters rejected;       // by kind
 
   std::uint64_t rejected_total() const noexcept { return rejected.total(); }

@@ -55,6 +55,10 @@ struct CanConfig {
   double deadline_s{0.005};
   /// Publish one output per this many fused estimates, their average (1 = every estimate).
   int output_every{1};
+  /// Live mode: the receive buffer asked for on each input socket (bytes, 4 KiB .. 64 MiB). The
+  /// daemon reads back what the kernel granted and warns when it is less (net.core.rmem_max
+  /// caps it without CAP_NET_ADMIN: systemd/60-gyroless.conf raises it).
+  int receive_buffer_bytes{1 << 20};
   AdcConfig adc;                   // default of every [[cluster]]
 
   /// The interface the output frames go to.

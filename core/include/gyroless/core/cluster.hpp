@@ -4,6 +4,7 @@
 // theta_j = 2 pi f_j t + phi_j. The paper's L_j is D_j / 2.
 #pragma once
 
+#include "gyroless/core/split_time.hpp"
 #include "gyroless/core/types.hpp"
 
 namespace gyroless {
@@ -18,6 +19,13 @@ struct ClusterGeometry {
   Vec3 omega() const noexcept { return 2.0 * kPi * frequency_hz; }
   /// Drive phase theta_j = 2 pi f_j t + phi_j at time t (rad, not wrapped).
   Vec3 phase_at(double t) const noexcept { return omega() * t + phase_rad; }
+  /// The same for a split time, exact at any t (an epoch time of 1.7e9 s loses nothing); the
+  /// result is wrapped to [0, 2 pi) + phi_j.
+  Vec3 phase_at(const SplitTime& t) const noexcept {
+    Vec3 out;
+    for (int j = 0; j < 3; ++j) out[j] = 2.0 * kPi * phase_turns(frequency_hz[j], t) + phase_rad[j];
+    return out;
+  }
   /// Paper's example: 2-inch cube, 0.1-inch amplitude, 1 kHz on all axes, zero phase.
   static ClusterGeometry paper_example() noexcept { return {}; }
 };

@@ -24,6 +24,7 @@
 #include "gyroless/config/config.hpp"
 #include "gyroless/pipeline/decimate.hpp"
 #include "gyroless/pipeline/health.hpp"
+#include "gyroless/pipeline/period_grid.hpp"
 #include "gyroless/pipeline/pipeline.hpp"
 
 #include <cstdint>
@@ -113,7 +114,7 @@ class Engine {
   /// When the pending set's deadline passes (monotonic s); < 0 when no set is pending.
   double deadline() const noexcept { return pipeline_.pending() ? deadline_ : -1.0; }
   /// When the next health frame is due.
-  double next_health() const noexcept { return next_health_; }
+  double next_health() const noexcept { return health_grid_.next(); }
   /// The state the health frame would report now.
   can::DaemonState state(double now) const noexcept;
   bool stale(std::size_t index) const noexcept { return stale_[index] != 0; }
@@ -144,7 +145,7 @@ class Engine {
   double started_;
   std::uint16_t pending_counter_{0};
   double deadline_{0.0};
-  double next_health_{0.0};
+  PeriodGrid health_grid_;
   bool have_published_{false};
   Quality last_quality_{Quality::kInvalid};
   double last_publish_{0.0};

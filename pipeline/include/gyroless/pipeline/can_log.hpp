@@ -6,6 +6,7 @@
 #include "gyroless/can/candump.hpp"
 #include "gyroless/can/output.hpp"
 #include "gyroless/config/config.hpp"
+#include "gyroless/pipeline/period_grid.hpp"
 #include "gyroless/pipeline/rates_csv.hpp"
 
 #include <filesystem>
@@ -27,9 +28,9 @@ class CanLogWriter : public PartialOutputFile {
   /// messages), time-stamped log_timestamp_us(e.t). Never allocates; false once a write failed.
   bool write(const Estimate& e) noexcept;
 
-  /// Whether a health frame is due at sample time t: at the first estimate, then every
-  /// health_period_s.
-  bool health_due(double t) const noexcept { return !have_health_ || t >= next_health_t_; }
+  /// Whether a health frame is due at sample time t: at the first estimate, then on the grid
+  /// t0 + k * health_period_s (PeriodGrid: computed, not accumulated).
+  bool health_due(double t) const noexcept { return health_grid_.due(t); }
   /// Writes one health frame at sample time t: `page` holds the state and the counters,
   /// `entries` one entry per configured cluster; the page's entries are taken from it.
   bool write_health(double t, can::Health page, std::span<const can::HealthEntry> entries) noexcept;
@@ -45,10 +46,8 @@ class CanLogWriter : public PartialOutputFile {
   can::RateOutput rates_;
   can::HealthOutput health_;
   std::string iface_;
-  double period_s_;
+  PeriodGrid health_grid_;
   std::size_t clusters_;
-  bool have_health_{false};
-  double next_health_t_{0.0};
   std::uint64_t estimates_{0};
   std::uint64_t health_frames_{0};
 };

@@ -10,6 +10,7 @@
 #pragma once
 
 #include "gyroless/core/csv.hpp"
+#include "gyroless/core/split_time.hpp"
 #include "gyroless/core/types.hpp"
 
 #include <cstdint>
@@ -32,6 +33,7 @@ inline constexpr std::size_t kMaxSamplesLine = 64 * 1024;
 
 struct SampleRow {
   double t{0.0};                 // s
+  SplitTime time;                // the same, split exactly from the text (for the drive phase)
   std::uint16_t cluster{0};      // cluster id
   Channels y{Channels::Zero()};  // m/s^2, cluster frame
   std::uint64_t line{0};         // 1-based line in the file

@@ -154,11 +154,18 @@ class Socket {
   /// waits longer than `budget` (plus one system call).
   SendResult send_with_retry(const can::Frame& frame, std::chrono::nanoseconds budget) noexcept;
 
-  /// SO_RXQ_OVFL: the last drop counter seen on a received frame (the kernel's count of frames
-  /// it dropped because this socket's receive queue was full).
+  /// The kernel's count of frames it dropped because this socket's receive queue was full, as
+  /// last seen: on a received frame (SO_RXQ_OVFL) or by refresh_overflow().
   std::uint32_t overflow_count() const noexcept { return overflow_; }
+  /// Reads the drop counter now (SO_MEMINFO). SO_RXQ_OVFL carries it only on frames queued
+  /// after the drops, so the frames lost at the end of a burst would stay uncounted until the
+  /// next frame arrives; call this before reporting. false when the kernel does not say.
+  bool refresh_overflow() noexcept;
   /// Frames lost since the last call (difference of the drop counter, wrap-safe).
   std::uint32_t take_new_overflow() noexcept;
+  /// The receive buffer the kernel granted (SO_RCVBUF as read back: twice the usable size, as
+  /// the kernel doubles what it is asked for), or -1 when it cannot be read.
+  int receive_buffer_bytes() const noexcept;
 
   /// Reads and clears the socket's pending error (SO_ERROR); 0 when none.
   int take_socket_error() noexcept;
@@ -170,6 +177,8 @@ class Socket {
   int ifindex_{0};
   bool fd_capable_{false};
   std::string iface_;
+  void note_drops(std::uint32_t drops) noexcept;
+
   std::uint32_t overflow_{0};
   std::uint32_t overflow_reported_{0};
   // recvmmsg storage, one entry per batch slot (allocated in open(), reused by receive()).
