@@ -38,7 +38,7 @@ set_source_files_properties(src/cli.cpp PROPERTIES COMPILE_OPTIONS -Wno-null-der
 add_executable(gyroless-cal src/main.cpp)
 target_link_libraries(gyroless-cal PRIVATE gyroless_calibration_cli)
 gyroless_target_defaults(gyroless-cal)
-install(TARGETS gyroless-cal RUNTIME DESTINATION bin)
+install(TARGETS gyroless-cal RUNTIME DESTINATION bin COMPONENT tools)  # package gyroless-tools
 
 if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(calibration_io_test LABELS unit

@@ -1,12 +1,16 @@
-# Install layout and the Debian package (docs/systemd.md). Included last by the top-level
-# CMakeLists.txt, once every target exists.
+# Install layout and the Debian packages (docs/systemd.md). Included last by the top-level
+# CMakeLists.txt, once every target exists. Two components, one .deb each:
 #
-#   bin/                          gyrolessd, gyroless-hil (gyroless-cal when built)
-#   lib/systemd/system/           gyrolessd@.service           (GYROLESS_SYSTEMD_UNITDIR)
-#   /etc/gyroless/example.toml    (a conffile in the .deb; <prefix>/etc/gyroless/ for a
-#                                  prefix other than /usr, /usr/local; GYROLESS_CONFDIR)
-#   share/doc/gyroless/           README.md, docs/*.md, copyright
-#   share/doc/gyroless/examples/  example.toml, realtime.conf, gyroless.toml
+#   daemon -> package gyroless (what the flight computer needs: toml++, spdlog, fmt, libstdc++)
+#     bin/gyrolessd
+#     lib/systemd/system/gyrolessd@.service    (GYROLESS_SYSTEMD_UNITDIR)
+#     lib/sysctl.d/60-gyroless.conf            net.core.rmem_max for the unprivileged service
+#     /etc/gyroless/example.toml               conffiles (<prefix>/etc/... for a prefix other
+#     /etc/default/gyroless                    than /usr, /usr/local; GYROLESS_CONFDIR)
+#     share/doc/gyroless/                      README.md, docs/*.md, copyright, examples/
+#   tools -> package gyroless-tools (the ground side: Ceres, LAPACK, ... for gyroless-cal)
+#     bin/gyroless-cal, bin/gyroless-hil
+#     share/doc/gyroless-tools/copyright
 include(GNUInstallDirs)
 
 set(GYROLESS_SYSTEMD_UNITDIR "lib/systemd/system" CACHE STRING
@@ -16,14 +20,14 @@ set(GYROLESS_CONFDIR "" CACHE STRING
 
 # gyrolessd and gyroless-cal have their install rules next to their targets
 # (daemon/CMakeLists.txt, calibration/CMakeLists.txt); gyroless-hil's is here.
-install(TARGETS gyroless-hil RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS gyroless-hil RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tools)
 set(_gyroless_have_cal 0)
 if(TARGET gyroless-cal)
   set(_gyroless_have_cal 1)   # the install test expects it in bin/
 endif()
 
-# The unit and the example configuration: paths are filled in at install time (the prefix of
-# `cmake --install --prefix` and of CPack is only known then).
+# The unit, the example configuration and /etc/default/gyroless: paths are filled in at
+# install time (the prefix of `cmake --install --prefix` and of CPack is only known then).
 install(CODE "
   set(GYROLESS_UNIT_IN \"${PROJECT_SOURCE_DIR}/systemd/gyrolessd@.service.in\")
   set(GYROLESS_UNIT_OUT_DIR \"${PROJECT_BINARY_DIR}/systemd\")
@@ -32,59 +36,79 @@ install(CODE "
   set(GYROLESS_SYSTEMD_UNITDIR \"${GYROLESS_SYSTEMD_UNITDIR}\")
   set(GYROLESS_CONFDIR \"${GYROLESS_CONFDIR}\")
   set(GYROLESS_EXAMPLE_TOML \"${PROJECT_SOURCE_DIR}/systemd/example.toml\")
+  set(GYROLESS_DEFAULT_FILE \"${PROJECT_SOURCE_DIR}/systemd/default\")
   include(\"${CMAKE_CURRENT_LIST_DIR}/GyrolessInstallUnit.cmake\")
-")
+" COMPONENT daemon)
+install(FILES systemd/60-gyroless.conf DESTINATION lib/sysctl.d COMPONENT daemon)
 
-install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
-install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DOCDIR} RENAME copyright)
+install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT daemon)
+install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DOCDIR} RENAME copyright COMPONENT daemon)
+install(FILES LICENSE DESTINATION ${CMAKE_INSTALL_DATAROOTDIR}/doc/gyroless-tools RENAME copyright
+        COMPONENT tools)
 file(GLOB _gyroless_docs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/docs/*.md)
-install(FILES ${_gyroless_docs} DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES ${_gyroless_docs} DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT daemon)
 install(FILES systemd/example.toml systemd/realtime.conf config/examples/gyroless.toml
-        DESTINATION ${CMAKE_INSTALL_DOCDIR}/examples)
+        DESTINATION ${CMAKE_INSTALL_DOCDIR}/examples COMPONENT daemon)
 
-# ---- CPack: one .deb, package "gyroless" ------------------------------------------------------
+# ---- CPack: two .debs, gyroless and gyroless-tools -----------------------------------------
 set(GYROLESS_DEB_MAINTAINER "The gyroless developers <gyroless@localhost>" CACHE STRING
-    "Maintainer field of the .deb")
+    "Maintainer field of the .debs")
 set(CPACK_GENERATOR DEB)
 set(CPACK_PACKAGE_NAME gyroless)
 set(CPACK_PACKAGE_VENDOR "The gyroless developers")
 set(CPACK_PACKAGE_CONTACT "${GYROLESS_DEB_MAINTAINER}")
 set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
-set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "${PROJECT_DESCRIPTION}")
+# Each package's synopsis is the first line of its component description below. CPackDeb
+# prepends the package summary to it unless the summary is CPack's own default, so the
+# summary is set to exactly that default.
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "${CMAKE_PROJECT_NAME} built using CMake")
 set(CPACK_RESOURCE_FILE_LICENSE ${PROJECT_SOURCE_DIR}/LICENSE)
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEB_COMPONENT_INSTALL ON)
+set(CPACK_COMPONENTS_ALL daemon tools)
 set(CPACK_DEBIAN_PACKAGE_MAINTAINER "${GYROLESS_DEB_MAINTAINER}")
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
 set(CPACK_DEBIAN_PACKAGE_PRIORITY optional)
-set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)   # gyroless_0.1.0_amd64.deb
-set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)    # Depends: from dpkg-shlibdeps (dpkg-dev)
-set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "can-utils")
-# The synopsis line is CPACK_PACKAGE_DESCRIPTION_SUMMARY; this is the extended description.
-set(CPACK_DEBIAN_PACKAGE_DESCRIPTION
-"gyrolessd estimates body angular rate and angular acceleration from clusters
-of seven triaxial accelerometers (Costello and Webb 2003) read from SocketCAN,
-and publishes them as CANaerospace frames. It runs as the systemd service
-gyrolessd@NAME (configuration /etc/gyroless/NAME.toml).
-
-gyroless-hil simulates clusters, replays them onto a CAN bus and compares the
-daemon's output with the truth.")
-if(TARGET gyroless-cal)
-  string(APPEND CPACK_DEBIAN_PACKAGE_DESCRIPTION
-         " gyroless-cal fits the clusters' calibration\nfrom spin-table runs.")
-endif()
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)   # gyroless_0.1.0_amd64.deb, gyroless-tools_0.1.0_amd64.deb
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)    # Depends: per package, from dpkg-shlibdeps (dpkg-dev)
 # Binaries without their debug information (RelWithDebInfo: 60 MB each otherwise).
 set(CPACK_STRIP_FILES ON)
-# Maintainer scripts (daemon-reload, stop instances on removal) and the conffile list.
+
+set(CPACK_DEBIAN_DAEMON_PACKAGE_NAME gyroless)
+set(CPACK_DEBIAN_DAEMON_PACKAGE_RECOMMENDS "can-utils")
+set(CPACK_DEBIAN_DAEMON_PACKAGE_SUGGESTS "gyroless-tools")
+set(CPACK_COMPONENT_DAEMON_DESCRIPTION
+"gyroless angular rate daemon (gyrolessd) and its systemd service
+gyrolessd estimates body angular rate and angular acceleration from clusters
+of seven triaxial accelerometers (Costello and Webb 2003) read from SocketCAN,
+and publishes them as CANaerospace frames. It runs as the systemd service
+gyrolessd@NAME (configuration /etc/gyroless/NAME.toml). This package is what a
+flight computer needs; the calibration and test tools are in gyroless-tools.")
+
+set(CPACK_DEBIAN_TOOLS_PACKAGE_NAME gyroless-tools)
+set(CPACK_DEBIAN_TOOLS_PACKAGE_RECOMMENDS "gyroless (= ${PROJECT_VERSION}), can-utils, gnuplot-nox")
+set(CPACK_COMPONENT_TOOLS_DESCRIPTION
+"gyroless calibration and hardware-in-the-loop tools
+gyroless-cal fits each accelerometer's sensitivity, cross-axis and bias terms
+from spin-table recordings (Ceres). gyroless-hil simulates clusters, replays
+them onto a CAN bus into gyrolessd and compares its output with the truth.")
+if(NOT TARGET gyroless-cal)
+  string(REPLACE "gyroless-cal fits" "(built without gyroless-cal) gyroless-cal would fit"
+         CPACK_COMPONENT_TOOLS_DESCRIPTION "${CPACK_COMPONENT_TOOLS_DESCRIPTION}")
+endif()
+
+# Maintainer scripts (sysctl, daemon-reload, restart on upgrade, stop on removal, purge of the
+# enablement) and the conffile list: the daemon package only.
 set(_gyroless_deb_dir ${PROJECT_BINARY_DIR}/deb)
 file(MAKE_DIRECTORY ${_gyroless_deb_dir})
-file(WRITE ${_gyroless_deb_dir}/conffiles "/etc/gyroless/example.toml\n")
+file(WRITE ${_gyroless_deb_dir}/conffiles "/etc/gyroless/example.toml\n/etc/default/gyroless\n")
 foreach(_script postinst prerm postrm)
   configure_file(${PROJECT_SOURCE_DIR}/systemd/deb/${_script} ${_gyroless_deb_dir}/${_script}
                  COPYONLY)
   file(CHMOD ${_gyroless_deb_dir}/${_script} PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE
        GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
 endforeach()
-set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA
+set(CPACK_DEBIAN_DAEMON_PACKAGE_CONTROL_EXTRA
     ${_gyroless_deb_dir}/conffiles ${_gyroless_deb_dir}/postinst ${_gyroless_deb_dir}/prerm
     ${_gyroless_deb_dir}/postrm)
 set(CPACK_DEBIAN_PACKAGE_CONTROL_STRICT_PERMISSION ON)

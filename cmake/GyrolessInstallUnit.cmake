@@ -3,8 +3,8 @@
 # with DESTDIR) both change it after configuration, and the unit must name the installed paths.
 #
 # In: GYROLESS_UNIT_IN, GYROLESS_UNIT_OUT_DIR, GYROLESS_BINDIR, GYROLESS_DOCDIR,
-#     GYROLESS_SYSTEMD_UNITDIR, GYROLESS_CONFDIR, GYROLESS_EXAMPLE_TOML (configure-time values)
-# Out: <unitdir>/gyrolessd@.service, <confdir>/example.toml
+#     GYROLESS_SYSTEMD_UNITDIR, GYROLESS_CONFDIR, GYROLESS_EXAMPLE_TOML, GYROLESS_DEFAULT_FILE
+# Out: <unitdir>/gyrolessd@.service, <confdir>/example.toml, <confdir>/../default/gyroless
 
 function(_gyroless_full out dir)
   if(IS_ABSOLUTE "${dir}")
@@ -36,3 +36,7 @@ configure_file("${GYROLESS_UNIT_IN}" "${_scratch}/gyrolessd@.service" @ONLY)
 file(INSTALL DESTINATION "${_unitdir}" TYPE FILE FILES "${_scratch}/gyrolessd@.service")
 file(REMOVE_RECURSE "${_scratch}")
 file(INSTALL DESTINATION "${GYROLESS_FULL_CONFDIR}" TYPE FILE FILES "${GYROLESS_EXAMPLE_TOML}")
+# /etc/default/gyroless beside /etc/gyroless (<prefix>/etc/default for a self-contained prefix).
+get_filename_component(_etc "${GYROLESS_FULL_CONFDIR}" DIRECTORY)
+file(INSTALL DESTINATION "${_etc}/default" TYPE FILE FILES "${GYROLESS_DEFAULT_FILE}"
+     RENAME gyroless)

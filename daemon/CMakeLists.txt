@@ -35,7 +35,7 @@ set_source_files_properties(src/gyrolessd.cpp PROPERTIES COMPILE_OPTIONS -Wno-nu
 add_executable(gyrolessd src/main.cpp)
 target_link_libraries(gyrolessd PRIVATE gyroless::daemon)
 gyroless_target_defaults(gyrolessd)
-install(TARGETS gyrolessd RUNTIME DESTINATION bin)
+install(TARGETS gyrolessd RUNTIME DESTINATION bin COMPONENT daemon)  # package gyroless
 
 if(GYROLESS_BUILD_TESTS)
   # Runs the built binary: label "integration".

@@ -22,7 +22,10 @@ DESTDIR="$tmp/root" "$cmake" --install "$build" --prefix /usr >"$tmp/install.log
   echo usr/bin/gyroless-hil
   [ "$have_cal" = 1 ] && echo usr/bin/gyroless-cal
   echo 'usr/lib/systemd/system/gyrolessd@.service'
+  echo usr/lib/sysctl.d/60-gyroless.conf
   echo etc/gyroless/example.toml
+  echo etc/default/gyroless
+  echo usr/share/doc/gyroless-tools/copyright
   echo usr/share/doc/gyroless/README.md
   echo usr/share/doc/gyroless/copyright
   for d in "$src"/docs/*.md; do echo "usr/share/doc/gyroless/$(basename "$d")"; done
@@ -59,5 +62,15 @@ unit2="$tmp/stage/lib/systemd/system/gyrolessd@.service"
 grep -qx "ExecStart=$tmp/stage/bin/gyrolessd --config $tmp/stage/etc/gyroless/%i.toml" "$unit2" ||
   fail "prefix install: unit does not name $tmp/stage/bin and $tmp/stage/etc/gyroless"
 [ -f "$tmp/stage/etc/gyroless/example.toml" ] || fail "prefix install: no etc/gyroless/example.toml"
+[ -f "$tmp/stage/etc/default/gyroless" ] || fail "prefix install: no etc/default/gyroless"
 [ ! -e "$tmp/root/usr/etc" ] || fail "a /usr/etc appeared in the .deb layout"
+# 3. Each component alone: the daemon's files need no tool, the tools need no daemon files.
+DESTDIR="$tmp/daemon" "$cmake" --install "$build" --prefix /usr --component daemon >/dev/null 2>&1 ||
+  fail "cmake --install --component daemon failed"
+DESTDIR="$tmp/tools" "$cmake" --install "$build" --prefix /usr --component tools >/dev/null 2>&1 ||
+  fail "cmake --install --component tools failed"
+[ -x "$tmp/daemon/usr/bin/gyrolessd" ] && [ ! -e "$tmp/daemon/usr/bin/gyroless-hil" ] ||
+  fail "the daemon component is not gyrolessd without the tools"
+[ -x "$tmp/tools/usr/bin/gyroless-hil" ] && [ ! -e "$tmp/tools/usr/bin/gyrolessd" ] ||
+  fail "the tools component is not the tools without gyrolessd"
 echo "install_tree: OK"

@@ -5,7 +5,8 @@
 #   * every system call it made is allowed by the unit's
 #     SystemCallFilter=@system-service ~@privileged @resources (expanded by this machine's
 #     systemd-analyze syscall-filter), and
-#   * every socket it created is one of RestrictAddressFamilies=AF_CAN AF_UNIX AF_NETLINK.
+#   * every socket it created is one of the unit's RestrictAddressFamilies= (read from
+#     systemd/gyrolessd@.service.in: AF_CAN AF_UNIX).
 # A call outside the filter would fail with EPERM under systemd (SystemCallErrorNumber=EPERM).
 # Usage: syscall_filter.sh GYROLESSD GYROLESS_HIL WORK_DIR   (WORK_DIR not under /tmp)
 # Exit 77 (skipped) without strace or systemd-analyze.
@@ -37,7 +38,7 @@ grep -E "SIGHUP|reload|SIGTERM|stopping" daemon.log | head -5
 grep -q "reloaded\|SIGHUP" daemon.log || { echo "FAIL: the daemon did not see the SIGHUP"; exit 1; }
 grep -qx 'exit 0' exit.txt || { echo "FAIL: gyrolessd under strace: $(cat exit.txt)"; exit 1; }
 
-/usr/bin/python3 - trace.txt <<'PY'
+/usr/bin/python3 - trace.txt "$src/systemd/gyrolessd@.service.in" <<'PY'
 import re, subprocess, sys
 out = subprocess.run(["systemd-analyze", "syscall-filter"], capture_output=True, text=True,
                      check=True).stdout
@@ -73,7 +74,12 @@ if bad:
     ok = False
     print("FAIL: outside SystemCallFilter=@system-service ~@privileged @resources: %s"
           % ", ".join("%s (%d)" % (n, used[n]) for n in bad))
-extra = families - {"AF_CAN", "AF_UNIX", "AF_NETLINK"}
+restricted = set()
+for line in open(sys.argv[2]):
+    if line.startswith("RestrictAddressFamilies="):
+        restricted |= set(line.split("=", 1)[1].split())
+print("syscall_filter: the unit allows %s" % " ".join(sorted(restricted)))
+extra = families - restricted
 if extra:
     ok = False
     print("FAIL: socket families outside RestrictAddressFamilies=: %s" % " ".join(sorted(extra)))
