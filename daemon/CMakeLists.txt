@@ -69,12 +69,13 @@ if(GYROLESS_BUILD_TESTS)
   set_source_files_properties(tests/capture_check.cpp
                               PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
   if(NOT GYROLESS_SANITIZE)  # the daemon's C++ is under ASan in the unit tests already
-    foreach(t live_flight live_faults live_signals)
+    foreach(t live_flight live_faults live_signals live_buffer)
       add_test(NAME daemon_${t}
                COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/${t}.sh
                        $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
                        $<TARGET_FILE:gyrolessd_capture_check> ${CMAKE_CURRENT_BINARY_DIR}/${t})
-      set_tests_properties(daemon_${t} PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2)
+      set_tests_properties(daemon_${t} PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2
+                           SKIP_RETURN_CODE 77)
     endforeach()
   endif()
 endif()

@@ -35,13 +35,12 @@ if(GYROLESS_BUILD_TESTS)
                      ${CMAKE_CURRENT_BINARY_DIR}/canplayer_roundtrip)
     set_tests_properties(hil_canplayer_roundtrip PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2)
     # Every fault scenario and the golden HIL case through the live daemon on vcan, in ONE
-    # with-vcan boot (docs/hil.md). Skipped (77) while gyrolessd has no live mode.
+    # with-vcan boot (docs/hil.md).
     add_test(NAME hil_faults_live
              COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/faults.sh live
                      $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
                      ${CMAKE_CURRENT_BINARY_DIR}/faults_live)
-    set_tests_properties(hil_faults_live PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2
-                         SKIP_RETURN_CODE 77)
+    set_tests_properties(hil_faults_live PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2)
   endif()
   # The same scenarios and the golden case offline (gyrolessd --replay): no bus needed.
   add_test(NAME hil_faults_offline

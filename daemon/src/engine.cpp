@@ -56,10 +56,15 @@ Engine::Engine(const Config& config, LiveCounters& counters, OutputSink& sink,
 }
 
 bool Engine::is_stale(std::size_t i, double now) const noexcept {
-  // A cluster not heard from yet counts from the start: it is waited for during the first
-  // stale timeout, like one that has just sent.
-  if (!health_.seen(i)) return now - started_ > config_.can.stale_timeout_s;
-  return health_.stale(i, now);
+  // A cluster is waited for during one stale timeout after the later of its own last good
+  // sample and the moment the traffic (re)started: the first good sample of any cluster, at
+  // start or after every cluster had fallen silent (a bus outage). So the clusters that happen
+  // to send second after a start or an outage are waited for, not dropped from the first sets.
+  // Before any traffic no cluster is stale.
+  if (traffic_start_ < 0.0) return false;
+  const double since =
+      health_.seen(i) ? std::max(health_.last_good(i), traffic_start_) : traffic_start_;
+  return now - since > config_.can.stale_timeout_s;
 }
 
 can::DaemonState Engine::state(double now) const noexcept {
@@ -106,6 +111,14 @@ bool Engine::complete(double now) const noexcept {
 
 void Engine::assemble(const can::Sample& s, double now) noexcept {
   const std::size_t index = s.cluster_index;
+  // Every cluster was stale (none sent for a stale timeout since the traffic started), or this
+  // is the first sample ever: the traffic (re)starts now (is_stale). O(1): the latest of all
+  // the clusters' "since" times is max(last_sample_, traffic_start_).
+  if (traffic_start_ < 0.0 ||
+      now - std::max(last_sample_, traffic_start_) > config_.can.stale_timeout_s) {
+    traffic_start_ = now;
+  }
+  last_sample_ = now;
   health_.good_sample(index, now);
   if (stale_[index] != 0) {
     stale_[index] = 0;

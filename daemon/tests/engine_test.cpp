@@ -203,11 +203,61 @@ TEST(Engine, ANeverSeenClusterIsWaitedForOnlyDuringTheFirstStaleTimeout) {
   f.now += 0.005;
   f.engine->on_tick(f.now);
   EXPECT_EQ(f.counters.sets_deadline, 1u);
-  f.now += 0.006;
-  f.engine->on_tick(f.now);  // 11 ms after the start: cluster 2 is stale
+  // Cluster 1 goes on sending; 11 ms after the first traffic cluster 2 is stale.
+  for (int k = 1; k <= 3; ++k) {
+    f.now += 0.002;
+    f.frame(0, k);
+    f.engine->on_tick(f.now);
+  }
   EXPECT_TRUE(f.engine->stale(1));
-  f.frame(0, 1);
+  const std::uint64_t complete = f.counters.sets_complete;
+  f.frame(0, 4);
+  EXPECT_EQ(f.counters.sets_complete, complete + 1);
+}
+
+TEST(Engine, ANeverSeenClusterCountsFromTheFirstTrafficNotFromTheStart) {
+  // The bus starts 50 ms after the daemon (5 stale timeouts): the clusters that send second
+  // are still waited for, so the first set is complete.
+  Fixture f("[can]\nstale_timeout_s = 0.01\ndeadline_s = 1.0\n");
+  f.now += 0.05;
+  f.engine->on_tick(f.now);
+  EXPECT_FALSE(f.engine->stale(0));
+  EXPECT_FALSE(f.engine->stale(1));
+  f.frame(0, 0);
+  EXPECT_EQ(f.counters.estimates, 0u);  // waits for cluster 2
+  f.frame(1, 0);
   EXPECT_EQ(f.counters.sets_complete, 1u);
+  EXPECT_EQ(f.sink.rate_states().back().clusters_fused, 2);
+}
+
+TEST(Engine, AfterAWholeBusOutageTheFirstSetWaitsForEveryCluster) {
+  // Both clusters silent for 10 stale timeouts (a bus outage): both stale. When the traffic
+  // returns, the cluster that happens to send second is waited for again, so the first set
+  // back is complete (it used to be fused from the first cluster alone, the second one late).
+  Fixture f("[can]\nstale_timeout_s = 0.01\ndeadline_s = 1.0\nhealth_period_s = 1000\n");
+  f.frame(0, 0);
+  f.frame(1, 0);
+  EXPECT_EQ(f.counters.sets_complete, 1u);
+  for (int i = 0; i < 10; ++i) {
+    f.now += 0.01;
+    f.engine->on_tick(f.now);
+  }
+  EXPECT_TRUE(f.engine->stale(0));
+  EXPECT_TRUE(f.engine->stale(1));
+  f.frame(0, 50);
+  EXPECT_EQ(f.counters.sets_complete, 1u);  // waits for cluster 2
+  f.frame(1, 50);
+  EXPECT_EQ(f.counters.sets_complete, 2u);
+  EXPECT_EQ(f.counters.late, 0u);
+  EXPECT_EQ(f.sink.rate_states().back().clusters_fused, 2);
+  // A single silent cluster is still not waited for once stale.
+  for (int i = 0; i < 3; ++i) {
+    f.now += 0.006;
+    f.frame(0, 51 + i);
+    f.engine->on_tick(f.now);
+  }
+  EXPECT_TRUE(f.engine->stale(1));
+  EXPECT_FALSE(f.engine->stale(0));
 }
 
 TEST(Engine, OutputEveryAveragesEstimates) {

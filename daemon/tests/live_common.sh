@@ -17,7 +17,8 @@ simulate() {
 }
 
 # stretch IN OUT FACTOR: the same frames, FACTOR times slower (canplayer plays log time;
-# QEMU runs code ~14x slower than the host, so the tests play 4x slower than real time).
+# QEMU runs code ~14x slower than the host, so the tests play 4x slower than real time: the
+# daemon keeps up; a verdict never depends on it doing so in time, see `relaxed` below).
 stretch() {
   awk -v f="$3" '{ ts = substr($1, 2, length($1) - 2) * f; printf "(%017.6f) %s %s\n", ts, $2, $3 }' "$1" > "$2"
 }
@@ -42,16 +43,30 @@ expect_log() {   # expect_log FILE PATTERN WHAT
   grep -q -- "$2" "$1" || { echo "---- $1 ----"; cat "$1"; fail "$3 (no '$2' in $1)"; }
 }
 
+# Timing. Nothing in these tests may depend on the QEMU guest's pace (it stalls for 30-40 ms
+# at times, and a loaded host makes that worse). Where a test is not about a deadline, the
+# daemon's [can] deadline_s and stale_timeout_s are set far above any stall (`relaxed` below),
+# so every set is fused complete or by being superseded, never by the clock; waits are for
+# events (a log line, a socket bound), bounded, never for a fixed time.
+relaxed=("deadline_s = 2.0" "stale_timeout_s = 5.0")
+
 cat > guest_lib.sh <<'GUEST'
 # Sourced in the guest by the test's guest script.
 set -u
+# wait_for FILE PATTERN [WHAT]: until FILE has a line matching PATTERN (bounded: 60 s).
+wait_for() {
+  for _ in $(seq 1200); do grep -q -- "$2" "$1" 2>/dev/null && return 0; sleep 0.05; done
+  echo "timed out waiting for ${3:-$2} in $1"; return 1
+}
+# receivers: CAN receive filters bound on vcan0 (candump's and the daemon's sockets).
+receivers() { cat /proc/net/can/rcvlist_* 2>/dev/null | grep -Ec '^[[:space:]]+vcan0[[:space:]]' || true; }
 # start_daemon NAME CONFIG [ARGS...]: gyrolessd in the background, log NAME.txt, pid in dpid;
 # waits until it logs that the loop runs (sockets bound).
 start_daemon() {
   local name=$1 cfg=$2; shift 2
   "$DAEMON" --config "$cfg" --log-level info "$@" > "$name.txt" 2>&1 &
   dpid=$!
-  for _ in $(seq 100); do grep -q "live: " "$name.txt" && return 0; sleep 0.1; done
+  for _ in $(seq 600); do grep -q "live: " "$name.txt" && return 0; sleep 0.1; done
   echo "daemon $name did not start:"; cat "$name.txt"; return 1
 }
 # stop_daemon NAME: SIGTERM, wait; its exit status goes into NAME.rc
@@ -60,11 +75,16 @@ stop_daemon() {
   kill -TERM "$dpid"; wait "$dpid" || rc=$?
   echo "$rc" > "$1.rc"
 }
-# start_capture NAME: candump -L of node 1's rate-state and health frames into NAME.log
+# start_capture NAME: candump -L of node 1's rate-state and health frames into NAME.log; returns
+# once candump's socket is bound (its two filters are registered), not after a fixed time.
 start_capture() {
+  local before; before=$(receivers)
   candump -D -L -r 4194304 vcan0,03300001:1FFFFFFF,1C480001:1FFFFFFF > "$1.log" &
   cpid=$!
-  sleep 0.3
+  for _ in $(seq 1200); do [ "$(receivers)" -ge $((before + 2)) ] && return 0; sleep 0.05; done
+  echo "candump did not bind its socket"; return 1
 }
-stop_capture() { sleep 0.5; kill -INT "$cpid"; wait "$cpid" 2>/dev/null || true; }
+# stop_capture: after the daemon has exited (every frame it sent is in candump's queue: vcan
+# delivers at send time), give candump a moment to write them out, then stop it.
+stop_capture() { sleep 1; kill -INT "$cpid"; wait "$cpid" 2>/dev/null || true; }
 GUEST

@@ -3,25 +3,28 @@
 # simulated rocket flight played by canplayer, output captured by candump and decoded.
 #   normal     every estimate within 3 sigma of the truth (95 %), equal to gyrolessd --replay
 #              of the same log, no degraded estimate, clean SIGTERM with a "stopping" health frame
-#   mixed      corrupted (bad CRC), repeated and foreign frames and a bus-off error frame mixed
-#              into the stream: each rejected / counted, every good frame still used
+#   mixed      corrupted (bad CRC), repeated and foreign frames and 1000 bus-off error frames
+#              mixed into the stream: each rejected / counted, every good frame still used, the
+#              error frames logged in a few lines, not 1000
 #   decimated  [can] output_every = 4: one averaged output per 4 estimates, still accurate
 # Usage: live_flight.sh GYROLESS_HIL GYROLESSD CAPTURE_CHECK WORK_DIR
 source "$(dirname "$0")/live_common.sh"
 
 simulate sim 0.1
-with_can sim/config.toml normal.toml "stale_timeout_s = 5.0" "deadline_s = 0.02"
+# No set may miss its deadline by the guest's timing: `relaxed` (live_common.sh).
+with_can sim/config.toml normal.toml "${relaxed[@]}"
 with_can normal.toml decimated.toml "output_every = 4"
 stretch sim/samples.log normal.log 4
 "$daemon" --log-level warn --config normal.toml --replay sim/samples.log --output reference.log
 
 # mixed: after instant 40, a copy of cluster 1's frame with one data byte flipped (bad CRC);
-# after instant 60 the same frame again (counter repeat); a foreign standard frame; a bus-off
-# error frame. The corrupted frame replaces the good one, so instant 41 lacks cluster 1.
+# after instant 60 the same frame again (counter repeat); a foreign standard frame; 1000
+# bus-off error frames. The corrupted frame replaces the good one, so instant 41 lacks cluster
+# 1 (fused from cluster 2 when instant 42 supersedes it).
 awk '
   NR == 83 { c = (substr($3, 20, 1) == "0") ? "1" : "0"; print $1, $2, substr($3, 1, 19) c substr($3, 21); next }
   { print }
-  NR == 121 { print; print $1, $2, "123#DEADBEEF"; print $1, $2, "20000040#0000000000000000" }
+  NR == 121 { print; print $1, $2, "123#DEADBEEF"; for (i = 0; i < 1000; ++i) print $1, $2, "20000040#0000000000000000" }
 ' sim/samples.log > mixed.raw
 stretch mixed.raw mixed.log 4
 
@@ -55,8 +58,11 @@ expect_log normal.txt "rejected 0 \[none\]" "normal: nothing rejected"
     --min-estimates "$n" --min-degraded 1 --max-degraded 1 --expect-stopping || fail "mixed frames"
 expect_log mixed.txt "rejected frame: bad-crc" "mixed: the corrupted frame is reported"
 expect_log mixed.txt "rejected 2 \[bad-crc 1, counter-repeat 1\]" "mixed: rejections counted by kind"
-expect_log mixed.txt "bus-off" "mixed: the bus-off error frame is reported"
-expect_log mixed.txt "error frames 1 (bus-off 1" "mixed: the error frame is counted"
+expect_log mixed.txt "bus-off" "mixed: the bus-off error frames are reported"
+expect_log mixed.txt "error frames 1000 (bus-off 1000" "mixed: every error frame is counted"
+lines=$(grep -c "error frame" mixed.txt || true)
+# The first at once, then one line a second (the run lasts a few seconds): never one per frame.
+[ "$lines" -le 20 ] || fail "mixed: $lines log lines about error frames for 1000 frames (at most 20)"
 "$check" --capture decimated.capture.log --truth sim/truth.csv \
     --min-estimates $((n / 4)) --max-degraded 0 --expect-stopping || fail "decimated output"
 m=$(grep -o "published [0-9]*" decimated.txt | tail -1 | cut -d" " -f2)

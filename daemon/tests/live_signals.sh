@@ -2,17 +2,23 @@
 # CTest daemon_live_signals (label hil): gyrolessd live on vcan0 (hil/vm/with-vcan) and signals
 #   SIGHUP with a bad file   the daemon keeps running on the old configuration and logs every
 #                            diagnostic with file:line
-#   SIGHUP with a good file  the new configuration is used (here: a new output_every)
+#   SIGHUP with a FIFO as calibration file   refused at once (the loop never blocks on it)
+#   SIGHUP with a good file  the new configuration is used (here: a new output_every and
+#                            health period, and the tick follows the new period)
 #   SIGTERM mid-stream       exit 0 with a last "stopping" health frame, while frames still flow
 # Usage: live_signals.sh GYROLESS_HIL GYROLESSD CAPTURE_CHECK WORK_DIR
 source "$(dirname "$0")/live_common.sh"
 
 simulate sim 0.15
-with_can sim/config.toml good.toml "stale_timeout_s = 5.0" "deadline_s = 0.02"
-with_can good.toml good2.toml "output_every = 2"
+with_can sim/config.toml good.toml "${relaxed[@]}"
+with_can good.toml good2.toml "output_every = 2" "health_period_s = 0.05"
 cp good.toml bad.toml
 printf '\n[daemon]\nsched_fifo_priority = 120\nstats_period = 1\n' >> bad.toml
 bad_line=$(grep -n '^sched_fifo_priority' bad.toml | cut -d: -f1)
+# A calibration file that is a FIFO nobody writes: a blocking open would stall the loop.
+mkfifo cal.fifo
+awk '/^\[\[cluster\]\]/ && !done { print; print "calibration = \"cal.fifo\""; done = 1; next } { print }' \
+    good.toml > fifo.toml
 stretch sim/samples.log all.log 4
 head -n 200 all.log > part1.log               # instants 0..99
 sed -n '201,400p' all.log > part2.log         # 100..199
@@ -24,9 +30,13 @@ source ./guest_lib.sh
 start_capture signals.capture
 start_daemon signals live.toml
 canplayer -I part1.log
-cp bad.toml live.toml; kill -HUP $dpid; sleep 0.5
+cp bad.toml live.toml; kill -HUP $dpid
+wait_for signals.txt "reload failed: 2 configuration" "the bad reload"
+cp fifo.toml live.toml; kill -HUP $dpid
+wait_for signals.txt "calibration file(s) rejected" "the FIFO reload"
 canplayer -I part2.log
-cp good2.toml live.toml; kill -HUP $dpid; sleep 0.5
+cp good2.toml live.toml; kill -HUP $dpid
+wait_for signals.txt "reload: live.toml with" "the good reload"
 canplayer -I part3.log & ppid=$!
 sleep 0.15       # SIGTERM while part 3 is being played
 stop_daemon signals
@@ -41,7 +51,12 @@ expect_log signals.txt "live.toml:$bad_line:1: daemon.sched_fifo_priority: must 
 expect_log signals.txt "daemon.stats_period: unknown key" "bad reload: every diagnostic is logged"
 expect_log signals.txt "reload failed: 2 configuration error(s) in live.toml; keeping the running configuration" \
   "bad reload: the daemon says it keeps running"
+expect_log signals.txt "cal.fifo: cannot use as calibration file: it is a FIFO, not a regular file" \
+  "FIFO reload: refused with the file named"
+expect_log signals.txt "reload failed: 1 calibration file(s) rejected" "FIFO reload: the daemon keeps running"
 expect_log signals.txt "reload: live.toml with 2 cluster(s)" "good reload: applied"
+# The tick follows the new health period (a quarter of 0.05 s): it stayed at 0.1 s before.
+expect_log signals.txt "reload: live.toml with 2 cluster(s).*; tick 12.5 ms" "good reload: the tick is re-armed"
 expect_log signals.txt "SIGTERM: stopping" "SIGTERM logged"
 # Parts 1 and 2 fully (200 estimates, one per instant), part 3 partly (averaged by 2).
 "$check" --capture signals.capture.log --truth sim/truth.csv --min-estimates 200 \

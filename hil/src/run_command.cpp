@@ -67,35 +67,41 @@ void write_text(const fs::path& p, const std::string& text) {
   f.commit();
 }
 
-/// config.toml for the run: [can] interface = iface, health_period_s as asked.
-std::string run_config(const std::string& text, const std::string& iface, double health_period) {
+/// config.toml for the run: the scenario's, with these [can] keys set (replaced where the
+/// scenario has them, added otherwise; a [can] table is added when it has none).
+std::string run_config(const std::string& text,
+                       const std::vector<std::pair<std::string, std::string>>& can_keys) {
   std::istringstream in(text);
   std::string out, line;
-  bool in_can = false, saw_can = false, wrote_iface = false, wrote_health = false;
+  bool in_can = false, saw_can = false;
+  std::vector<bool> wrote(can_keys.size(), false);
+  const auto key_of = [](const std::string& l) { return l.substr(0, l.find_first_of(" =")); };
   const auto finish_can = [&]() {
     if (!in_can) return;
-    if (!wrote_iface) out += "interface = \"" + iface + "\"\n";
-    if (!wrote_health) out += fmt::format("health_period_s = {}\n", health_period);
+    for (std::size_t i = 0; i < can_keys.size(); ++i)
+      if (!wrote[i]) out += can_keys[i].first + " = " + can_keys[i].second + "\n";
     in_can = false;
   };
   while (std::getline(in, line)) {
     if (!line.empty() && line[0] == '[') {
       finish_can();
       if (line.rfind("[can]", 0) == 0) in_can = saw_can = true;
-    } else if (in_can && line.rfind("interface", 0) == 0) {
-      out += "interface = \"" + iface + "\"\n";
-      wrote_iface = true;
-      continue;
-    } else if (in_can && line.rfind("health_period_s", 0) == 0) {
-      out += fmt::format("health_period_s = {}\n", health_period);
-      wrote_health = true;
-      continue;
+    } else if (in_can) {
+      bool replaced = false;
+      for (std::size_t i = 0; i < can_keys.size() && !replaced; ++i) {
+        if (key_of(line) != can_keys[i].first) continue;
+        out += can_keys[i].first + " = " + can_keys[i].second + "\n";
+        wrote[i] = replaced = true;
+      }
+      if (replaced) continue;
     }
     out += line + "\n";
   }
   finish_can();
-  if (!saw_can)
-    out += fmt::format("\n[can]\ninterface = \"{}\"\nhealth_period_s = {}\n", iface, health_period);
+  if (!saw_can) {
+    out += "\n[can]\n";
+    for (const auto& [k, v] : can_keys) out += k + " = " + v + "\n";
+  }
   return out;
 }
 
@@ -493,6 +499,17 @@ error; 73 cannot write the outputs; 124/125 with-vcan timed out / failed. See do
                   "[can] health_period_s of the run's config, s")
       ->check(CLI::PositiveNumber)
       ->default_val(0.01);
+  cmd->add_option("--deadline", o.deadline_s,
+                  "[can] deadline_s of the run's config, s (default: the scenario's). Tests set "
+                  "it far above the stalls of the machine (a QEMU guest stalls for tens of ms), "
+                  "so that no set misses it by the machine's timing")
+      ->check(CLI::Range(1e-6, 10.0))
+      ->type_name("S");
+  cmd->add_option("--stale-timeout", o.stale_timeout_s,
+                  "[can] stale_timeout_s of the run's config, s (default: the scenario's); "
+                  "likewise")
+      ->check(CLI::PositiveNumber)
+      ->type_name("S");
   return cmd;
 }
 
@@ -526,7 +543,12 @@ int run_run(const RunOptions& o) {
       fs::remove(out / f, ec);
     const Expectation expect = load_expectation((sim / "expect.toml").string());
     const fs::path config = out / "config.toml";
-    write_text(config, run_config(read_text(sim / "config.toml"), o.iface, o.health_period_s));
+    std::vector<std::pair<std::string, std::string>> keys = {
+        {"interface", "\"" + o.iface + "\""}, {"health_period_s", fmt::format("{}", o.health_period_s)}};
+    if (o.deadline_s > 0.0) keys.emplace_back("deadline_s", fmt::format("{}", o.deadline_s));
+    if (o.stale_timeout_s > 0.0)
+      keys.emplace_back("stale_timeout_s", fmt::format("{}", o.stale_timeout_s));
+    write_text(config, run_config(read_text(sim / "config.toml"), keys));
     const std::string gyrolessd =
         o.gyrolessd.empty() ? find_tool("daemon/gyrolessd", "gyrolessd") : o.gyrolessd;
     const fs::path capture_path = out / "capture.log";

@@ -16,10 +16,15 @@ rm -rf "$work" && mkdir -p "$work" && cd "$work"
     --adc-bits 16 --sensitivity-v-per-g 0.0125 --out sim
 
 "$here/../vm/with-vcan" --timeout 600 -- bash -c '
+  receivers() { cat /proc/net/can/rcvlist_* 2>/dev/null | grep -Ec "^[[:space:]]+vcan0[[:space:]]" || true; }
+  before=$(receivers)
   candump -L vcan0 > recorded.log & pid=$!
-  sleep 1
+  # Until candump has bound its socket (an event, not a guess at how slow the guest is).
+  for _ in $(seq 1200); do [ "$(receivers)" -gt "$before" ] && break; sleep 0.05; done
   canplayer -I sim/samples.log
-  sleep 1
+  # vcan delivers at send time: every frame is in candump'"'"'s queue; let it write them out.
+  n=$(grep -c "" sim/samples.log)
+  for _ in $(seq 1200); do [ "$(grep -c "" recorded.log)" -ge "$n" ] && break; sleep 0.05; done
   kill $pid'
 
 frames() { cut -d" " -f2- "$1" | sed "s/##[0-9A-F]/##/"; }

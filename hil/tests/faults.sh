@@ -5,16 +5,13 @@
 #   faults.sh live    HIL DAEMON WORK   every scenario through the live daemon on vcan0, all in
 #                                       ONE with-vcan boot (a QEMU boot costs 30-60 s here), plus
 #                                       the golden HIL case (tests/hil_golden/check.sh live)
-# WORK must not be under /tmp. Exit 77 = skipped (this gyrolessd has no live mode).
+# WORK must not be under /tmp.
 set -euo pipefail
 mode=$1 hil=$2 daemon=$3 work=$4
 here=$(cd "$(dirname "$0")" && pwd)
 repo=$(cd "$here/../.." && pwd)
 scenarios=(none stuck saturated silent corrupt repeat reorder burst link-down)
 rm -rf "$work" && mkdir -p "$work" && cd "$work"
-if [ "$mode" = live ] && "$daemon" --help | grep -q "Live mode (SocketCAN) is not available"; then
-  echo "SKIP: this gyrolessd has no live mode yet"; exit 77
-fi
 for f in "${scenarios[@]}"; do
   window=()
   # link-down: 20 ms, so that the counter advance stays within max_counter_gap (100), in a
@@ -27,14 +24,16 @@ script=$work/all.sh
 {
   echo 'set -u; fail=0'
   for f in "${scenarios[@]}"; do
-    # link-down at a quarter of real time: taking vcan down costs ~0.1 s in the QEMU guest, and
-    # the replay would catch up with a burst that lands before the daemon has reopened its
-    # sockets (a pacing artefact, not the daemon's recovery time).
-    speed=1; [ "$f" = link-down ] && speed=0.25
+    # link-down at a tenth of real time: the daemon probes a down interface every 0.25 s, and
+    # the 100 ms of log time allowed for its recovery are then 1 s as played, four probes and
+    # twenty times the guest's stalls (at 1x a stall could make it miss them).
+    speed=1; [ "$f" = link-down ] && speed=0.1
     if [ "$mode" = offline ]; then
       echo "'$hil' -q run --offline --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
     else
-      echo "'$hil' -q run --no-vm --speed $speed --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
+      # No set may be fused by the guest's timing: deadline and stale timeout far above its
+      # stalls (tens of ms); the scenarios' own losses do the rest.
+      echo "'$hil' -q run --no-vm --speed $speed --deadline 2 --stale-timeout 5 --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
     fi
     echo "echo \"== $f: \$(tail -1 run-$f.txt)\""
   done

@@ -178,6 +178,35 @@ TEST(Vcan, OverflowCounterAccountsForEveryFrame) {
   EXPECT_EQ(rx.take_new_overflow(), 0u);
 }
 
+TEST(Vcan, TheDropCounterIsReadWithoutAnotherFrame) {
+  // SO_RXQ_OVFL rides only on frames queued after the drops: after the last burst, SO_MEMINFO
+  // reads the count without waiting for a next frame (the end of a burst used to go uncounted).
+  REQUIRE_VCAN();
+  Options ro;
+  ro.receive_buffer_bytes = 4096;
+  auto rx = open_or_die(ro);
+  EXPECT_EQ(rx.receive_buffer_bytes(), 8192);  // what the kernel granted: doubled (root: forced)
+  auto tx = open_or_die(send_only());
+  constexpr int kSent = 500;
+  for (int i = 0; i < kSent; ++i) {
+    ASSERT_TRUE(tx.send_with_retry(fd_frame(0x210, static_cast<std::uint8_t>(i)),
+                                   std::chrono::milliseconds(100)).ok());
+  }
+  std::array<ReceivedFrame, 64> got{};
+  std::size_t received = 0;
+  for (;;) {
+    const auto r = rx.receive(got);
+    ASSERT_EQ(r.errnum, 0);
+    if (r.count == 0) break;
+    received += r.count;
+  }
+  ASSERT_LT(received, static_cast<std::size_t>(kSent));
+  EXPECT_EQ(rx.overflow_count(), 0u);  // every frame received was queued before the drops
+  ASSERT_TRUE(rx.refresh_overflow());
+  EXPECT_EQ(received + rx.overflow_count(), static_cast<std::size_t>(kSent));
+  EXPECT_EQ(rx.take_new_overflow(), rx.overflow_count());
+}
+
 TEST(Vcan, ErrorFramesOnlyWithAnErrorMask) {
   REQUIRE_VCAN();
   Options eo;

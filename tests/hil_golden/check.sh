@@ -3,8 +3,7 @@
 # output with rocket-short/samples.log.chk (diff_rates.py states the tolerances).
 #   check.sh offline HIL DAEMON WORK   gyrolessd --replay (no bus)
 #   check.sh live    HIL DAEMON WORK   gyroless-hil run: the live daemon on vcan (with-vcan)
-# WORK must not be under /tmp (the QEMU guest has its own /tmp). Exit 77 = skipped (no live
-# mode in this gyrolessd).
+# WORK must not be under /tmp (the QEMU guest has its own /tmp).
 set -euo pipefail
 mode=$1 hil=$2 daemon=$3 work=$4
 here=$(cd "$(dirname "$0")" && pwd)
@@ -17,17 +16,15 @@ case "$mode" in
     "$hil" decode out.log > got.csv
     /usr/bin/python3 "$here/diff_rates.py" got.csv "$golden/samples.log.chk" ;;
   live)
-    if "$daemon" --help | grep -q "Live mode (SocketCAN) is not available"; then
-      echo "SKIP: this gyrolessd has no live mode yet"; exit 77
-    fi
     rc=0
-    "$hil" -q run --sim "$golden" --out run --gyrolessd "$daemon" --no-plots || rc=$?
+    # [can] deadline_s and stale_timeout_s far above the guest's stalls (tens of ms): every
+    # instant is fused complete, whatever the guest's timing, so the output must equal the
+    # golden one row for row (it used to allow 5 % of rows fused with one cluster fewer).
+    "$hil" -q run --sim "$golden" --out run --gyrolessd "$daemon" --no-plots \
+        --deadline 2 --stale-timeout 5 || rc=$?
     [ -f run/capture.log ] || { echo "FAIL: no capture (run exit $rc)"; exit 1; }
     "$hil" decode run/capture.log > got.csv
-    # Live: the daemon fuses an instant with one cluster fewer when a frame is later than [can]
-    # deadline_s; in the QEMU guest (14-30x slower) that happened on up to 3 % of the rows.
-    /usr/bin/python3 "$here/diff_rates.py" got.csv "$golden/samples.log.chk" \
-        --max-cluster-diff 0.05
+    /usr/bin/python3 "$here/diff_rates.py" got.csv "$golden/samples.log.chk"
     [ "$rc" = 0 ] || { echo "FAIL: gyroless-hil run exit $rc (run/checks.txt)"; cat run/checks.txt; exit 1; } ;;
   *) echo "usage: check.sh offline|live HIL DAEMON WORK" >&2; exit 2 ;;
 esac

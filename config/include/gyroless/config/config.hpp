@@ -58,7 +58,7 @@ struct CanConfig {
   /// Live mode: the receive buffer asked for on each input socket (bytes, 4 KiB .. 64 MiB). The
   /// daemon reads back what the kernel granted and warns when it is less (net.core.rmem_max
   /// caps it without CAP_NET_ADMIN: systemd/60-gyroless.conf raises it).
-  int receive_buffer_bytes{1 << 20};
+  int receive_buffer_bytes{4 << 20};
   AdcConfig adc;                   // default of every [[cluster]]
 
   /// The interface the output frames go to.

@@ -11,9 +11,10 @@
 // delivered its sample, or when [can] deadline_s has passed since the set's first frame, or
 // when a frame of a later set arrives; then from the clusters present (the Fuser flags the
 // estimate degraded when fewer than configured took part). A cluster is stale when it has
-// not delivered a good sample for [can] stale_timeout_s (counted from the engine's start for
-// a cluster never heard from); stale clusters are not waited for, and a cluster is no longer
-// stale as soon as a good sample arrives.
+// not delivered a good sample for [can] stale_timeout_s, counted from the later of its last
+// good sample and the moment the traffic (re)started (the first good sample of any cluster at
+// start or after every cluster had fallen silent); stale clusters are not waited for, and a
+// cluster is no longer stale as soon as a good sample arrives.
 //
 // Everything is allocated in the constructor: on_frame() and on_tick() neither allocate nor
 // throw. Times are CLOCK_MONOTONIC seconds.
@@ -143,6 +144,8 @@ class Engine {
   HealthTracker health_;
   std::vector<unsigned char> stale_;
   double started_;
+  double traffic_start_{-1.0};  // first good sample since start or since all were stale (< 0: none)
+  double last_sample_{-1.0};    // the latest good sample of any cluster
   std::uint16_t pending_counter_{0};
   double deadline_{0.0};
   PeriodGrid health_grid_;

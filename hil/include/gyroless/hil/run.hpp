@@ -28,6 +28,8 @@ struct RunOptions {
   bool plots{true};
   std::uint8_t node_id{1};
   double health_period_s{0.01};  // written into the run's config: counters near the end
+  double deadline_s{0.0};        // > 0: the run config's [can] deadline_s (else the scenario's)
+  double stale_timeout_s{0.0};   // > 0: the run config's [can] stale_timeout_s
   std::vector<std::string> argv;  // the command line, for the re-exec through with-vcan
 };
 

@@ -36,6 +36,8 @@ class HealthTracker {
     seen_[index] = 1;
   }
   bool seen(std::size_t index) const noexcept { return seen_[index] != 0; }
+  /// When cluster `index` last delivered a good sample (meaningless while !seen(index)).
+  double last_good(std::size_t index) const noexcept { return last_good_[index]; }
   /// No good sample yet, or none for longer than the stale timeout.
   bool stale(std::size_t index, double now) const noexcept {
     return seen_[index] == 0 || now - last_good_[index] > stale_s_;
