@@ -47,7 +47,7 @@ for run in sysctl small; do
   sleep 1
   canplayer -I tail.log
   stop_daemon "$run"
-  stop_capture
+  stop_capture "$run"
 done
 sysctl -q -w net.core.rmem_max="$default"
 GUEST

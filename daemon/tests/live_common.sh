@@ -84,7 +84,18 @@ start_capture() {
   for _ in $(seq 1200); do [ "$(receivers)" -ge $((before + 2)) ] && return 0; sleep 0.05; done
   echo "candump did not bind its socket"; return 1
 }
-# stop_capture: after the daemon has exited (every frame it sent is in candump's queue: vcan
-# delivers at send time), give candump a moment to write them out, then stop it.
-stop_capture() { sleep 1; kill -INT "$cpid"; wait "$cpid" 2>/dev/null || true; }
+# stop_capture NAME: after the daemon NAME has exited, every frame it sent is in candump's
+# queue (vcan delivers at send time). Wait until candump has written them all: as many
+# rate-state frames as the daemon's final counters say it published, then the last health
+# frame (the "stopping" one: the daemon's last frame). Bounded (60 s); then stop candump.
+stop_capture() {
+  local log="$1.capture.log" published
+  published=$(grep "final counters" "$1.txt" 2>/dev/null | tail -1 | grep -o "published [0-9]*" | cut -d" " -f2)
+  for _ in $(seq 1200); do
+    [ "$(grep -c " 03300001##" "$log" 2>/dev/null)" -ge "${published:-0}" ] &&
+      tail -n 1 "$log" 2>/dev/null | grep -q " 1C480001##" && break
+    sleep 0.05
+  done
+  kill -INT "$cpid"; wait "$cpid" 2>/dev/null || true
+}
 GUEST

@@ -36,14 +36,14 @@ wait_for downup.txt "output socket reopened" "the output socket to be reopened"
 canplayer -I second.log
 sleep 0.5
 stop_daemon downup
-stop_capture
+stop_capture downup
 
 start_capture silent.capture
 start_daemon silent silent.toml
 canplayer -I silent.log
 sleep 0.5
 stop_daemon silent
-stop_capture
+stop_capture silent
 GUEST
 DAEMON=$daemon "$src/hil/vm/with-vcan" --timeout 600 --env DAEMON -- bash guest.sh
 

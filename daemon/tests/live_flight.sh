@@ -38,7 +38,7 @@ for run in normal mixed decimated; do
   canplayer -I "$log"
   sleep 0.5
   stop_daemon "$run"
-  stop_capture
+  stop_capture "$run"
 done
 GUEST
 DAEMON=$daemon "$src/hil/vm/with-vcan" --timeout 600 --env DAEMON -- bash guest.sh

@@ -41,7 +41,7 @@ canplayer -I part3.log & ppid=$!
 sleep 0.15       # SIGTERM while part 3 is being played
 stop_daemon signals
 wait $ppid || true
-stop_capture
+stop_capture signals
 GUEST
 DAEMON=$daemon "$src/hil/vm/with-vcan" --timeout 600 --env DAEMON -- bash guest.sh
 

@@ -324,6 +324,22 @@ std::vector<std::pair<std::string, std::uint64_t>> count_rejections(const std::s
   return {by.begin(), by.end()};
 }
 
+std::optional<std::uint64_t> count_frames_out(const std::string& log_path) {
+  std::ifstream in(log_path);
+  std::string line;
+  std::optional<std::uint64_t> out;
+  while (std::getline(in, line)) {
+    const std::size_t f = line.find("final counters:");
+    if (f == std::string::npos) continue;
+    const std::size_t p = line.find("; out ", f);
+    if (p == std::string::npos) continue;
+    std::size_t e = p + 6;
+    while (e < line.size() && std::isdigit(static_cast<unsigned char>(line[e]))) ++e;
+    if (e > p + 6) out = std::stoull(line.substr(p + 6, e - p - 6));
+  }
+  return out;
+}
+
 std::optional<std::uint64_t> count_missing(const std::string& log_path) {
   std::ifstream in(log_path);
   std::string line;
@@ -670,6 +686,17 @@ int run_run(const RunOptions& o) {
         drc = daemon.wait();
       }
       obs.daemon_exit = drc;
+      // Every frame the daemon sent is in the capture's queue by now (vcan delivers at send
+      // time); wait until the capture thread has taken them all: as many as the daemon's final
+      // counters say it sent ("out N frames"), bounded, not for a guess at the machine's pace.
+      if (const auto out_frames = count_frames_out(daemon_log.string())) {
+        const auto c0 = std::chrono::steady_clock::now();
+        while (capture.frames() < *out_frames &&
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count() <
+                   10.0 * slow) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        }
+      }
       std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(20 * slow)));
       capture.stop();
       obs.capture_overflow = capture.overflow();

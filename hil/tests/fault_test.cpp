@@ -409,6 +409,12 @@ TEST(Missing, CountedFromTheLiveOrReplayLog) {
   }
   EXPECT_EQ(count_missing(path.string()), std::optional<std::uint64_t>(10));
   {
+    std::ofstream out(path, std::ios::app);
+    out << "x [info] final counters: in 5 frames (1/s), 5 samples, 0 ignored, rejected 0 [none], "
+           "0 missing, 0 late; published 4; out 28 frames (7/s), 0 dropped (ENOBUFS)\n";
+  }
+  EXPECT_EQ(count_frames_out(path.string()), std::optional<std::uint64_t>(28));
+  {
     std::ofstream out(path);
     out << "x [info] candump: 400 frames (0 ignored, not sample frames), 390 samples, 10 "
            "rejected, 7 lost (counter gaps), 0 bad lines\n";

@@ -61,6 +61,9 @@ std::vector<CheckResult> check_expectation(const Expectation& e, const RunObserv
 std::vector<std::pair<std::string, std::uint64_t>> count_rejections(const std::string& log_path,
                                                                     bool* found);
 
+/// Frames the live daemon sent ("final counters: ... out N frames"), nullopt without the line.
+std::optional<std::uint64_t> count_frames_out(const std::string& log_path);
+
 /// Samples the daemon counted as lost (counter gaps), from its log: the live daemon's last
 /// "final counters: ... N missing," line, else the replay's "candump: ... N lost (counter
 /// gaps)" summary. nullopt when the log has neither.
