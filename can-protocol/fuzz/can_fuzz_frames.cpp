@@ -11,7 +11,8 @@
 //   op % 4 == 2  valid classic segments of such a sample, a byte mask saying which to send
 //   op % 4 == 3  raw bytes straight into every pure decoder
 // Invariants (a violation traps): no crash or UB (ASan/UBSan), every sample the intake accepts
-// is within its configured ranges, and the counters add up.
+// is within its configured ranges, and the counters add up (an abandoned partial payload is a
+// pending frame that also counts one segment-missing reject).
 #include "gyroless/can/ids.hpp"
 #include "gyroless/can/intake.hpp"
 #include "gyroless/can/output.hpp"
@@ -95,6 +96,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (const auto& cc : intake.cluster_counters()) before_cluster_samples += cc.samples;
   can::Sample out;
   std::uint64_t pushed = 0, samples = 0, ignored = 0, pending = 0, rejected = 0;
+  // A segment 0 that abandons a partial payload is pending for its own sample and counts a
+  // segment-missing reject for the abandoned one (docs/protocol.md, classic reassembly).
+  std::uint64_t abandoned_partials = 0;
 
   const auto push = [&](const can::Frame& f) {
     const can::IntakeResult r = intake.push(f, out);
@@ -114,7 +118,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         check(std::isfinite(out.t) && out.t >= 0.0);
         break;
       }
-      case can::Disposition::kPending: ++pending; check(r.reject == can::Reject::kNone); break;
+      case can::Disposition::kPending:
+        ++pending;
+        check(r.reject == can::Reject::kNone);
+        if (r.abandoned_partial) ++abandoned_partials;
+        break;
       case can::Disposition::kIgnored: ++ignored; check(r.reject == can::Reject::kNone); break;
       case can::Disposition::kRejected: ++rejected; check(r.reject != can::Reject::kNone); break;
     }
@@ -189,7 +197,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   check(c.frames - before.frames == pushed);
   check(c.samples - before.samples == samples);
   check(c.ignored - before.ignored == ignored);
-  check(c.rejected_total() - before.rejected_total() == rejected);
+  check(c.rejected_total() - before.rejected_total() == rejected + abandoned_partials);
+  check(c.abandoned - before.abandoned >= abandoned_partials);
   check(samples + ignored + rejected + pending == pushed);
   std::uint64_t per_cluster = 0;
   for (const auto& cc : intake.cluster_counters()) per_cluster += cc.samples;
