@@ -7,6 +7,7 @@
 #include <benchmark/benchmark.h>
 
 #include <random>
+#include <string>
 #include <vector>
 
 namespace {
@@ -30,13 +31,18 @@ std::vector<ClusterSample> make_samples(const ClusterGeometry& g, std::size_t n,
   return out;
 }
 
+// range(1) = 1: FDIR on (the daemon's default, docs/estimators.md "Sensor faults"), healthy
+// data: the cost of detection alone, as a ratio to the same method with range(1) = 0.
 void BM_Estimator(benchmark::State& state) {
   const auto method = static_cast<Method>(state.range(0));
+  const bool fdir = state.range(1) != 0;
   const ClusterGeometry g;
   // Merhav needs several samples per period: 16 kHz here; the others sample at k pi.
   const double dt = method == Method::kMerhav ? 1.0 / 16000.0 : 1.0 / 2000.0;
   const auto samples = make_samples(g, 4096, dt);
-  auto est = make_estimator(method, g, EstimatorOptions{});
+  EstimatorOptions o;
+  o.fdir.enabled = fdir;
+  auto est = make_estimator(method, g, o);
   std::size_t i = 0;
   const Vec3 hint(94, 0, 0);
   for (auto _ : state) {
@@ -44,15 +50,17 @@ void BM_Estimator(benchmark::State& state) {
     benchmark::DoNotOptimize(e);
     i = (i + 1) % samples.size();
   }
-  state.SetLabel(to_string(method));
+  state.SetLabel(std::string(to_string(method)) + (fdir ? "+fdir" : ""));
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }
 BENCHMARK(BM_Estimator)
-    ->Arg(static_cast<int>(Method::kFixedOnly))
-    ->Arg(static_cast<int>(Method::kMerhav))
-    ->Arg(static_cast<int>(Method::kClosedForm))
-    ->Arg(static_cast<int>(Method::kML))
-    ->Arg(static_cast<int>(Method::kGLS));
+    ->Args({static_cast<int>(Method::kFixedOnly), 0})
+    ->Args({static_cast<int>(Method::kMerhav), 0})
+    ->Args({static_cast<int>(Method::kClosedForm), 0})
+    ->Args({static_cast<int>(Method::kML), 0})
+    ->Args({static_cast<int>(Method::kML), 1})
+    ->Args({static_cast<int>(Method::kGLS), 0})
+    ->Args({static_cast<int>(Method::kGLS), 1});
 
 void BM_Fusion(benchmark::State& state) {
   const auto m = static_cast<std::size_t>(state.range(0));

@@ -1,4 +1,4 @@
-add_library(gyroless_core src/cluster.cpp src/mount.cpp src/csv.cpp src/split_time.cpp)
+add_library(gyroless_core src/cluster.cpp src/mount.cpp src/csv.cpp src/split_time.cpp src/chi2.cpp)
 add_library(gyroless::core ALIAS gyroless_core)
 target_include_directories(gyroless_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)

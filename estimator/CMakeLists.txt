@@ -4,6 +4,9 @@ add_library(gyroless_estimator
   src/closed_form.cpp
   src/merhav.cpp
   src/ml.cpp
+  src/crb.cpp
+  src/fdir.cpp
+  src/fdir_tests.cpp
   src/fusion.cpp
 )
 add_library(gyroless::estimator ALIAS gyroless_estimator)
@@ -21,6 +24,10 @@ if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(estimator_test LABELS unit
     SOURCES tests/noise_free_test.cpp tests/statistics_test.cpp tests/fusion_test.cpp
     LIBS gyroless::estimator)
+  # Fault detection: its statistics are internal (src/fdir_tests.hpp).
+  gyroless_add_test(estimator_fdir_test LABELS unit SOURCES tests/fdir_test.cpp
+    LIBS gyroless::estimator)
+  target_include_directories(estimator_fdir_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
   # Separate binary: it replaces the global allocator.
   gyroless_add_test(estimator_no_alloc_test LABELS unit SOURCES tests/no_alloc_test.cpp
     LIBS gyroless::estimator gyroless::counting_allocator)

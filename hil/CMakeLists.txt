@@ -2,12 +2,12 @@
 add_library(gyroless_hil src/scenario.cpp src/output.cpp src/simulate_command.cpp
   src/csv_table.cpp src/compare.cpp src/compare_command.cpp src/capture.cpp src/plot.cpp
   src/process.cpp src/progress.cpp src/pacing.cpp src/replay_command.cpp src/can_sink.cpp
-  src/study_command.cpp src/fault.cpp src/run_command.cpp)
+  src/study_command.cpp src/fault.cpp src/fault_bound.cpp src/run_command.cpp)
 target_compile_definitions(gyroless_hil PRIVATE GYROLESS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_library(gyroless::hil ALIAS gyroless_hil)
 target_include_directories(gyroless_hil PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
-target_link_libraries(gyroless_hil PUBLIC gyroless::sim gyroless::can gyroless::fileio PRIVATE CLI11::CLI11 spdlog::spdlog
+target_link_libraries(gyroless_hil PUBLIC gyroless::sim gyroless::estimator gyroless::can gyroless::fileio PRIVATE CLI11::CLI11 spdlog::spdlog
   tomlplusplus::tomlplusplus)
 gyroless_target_defaults(gyroless_hil)
 # replay sends through gyroless::socketcan; OFF falls back to a minimal CAN_RAW socket of our own.

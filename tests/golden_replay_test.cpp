@@ -53,13 +53,16 @@ int column(const Table& t, const std::string& name) {
 
 fs::path golden_dir() { return fs::path(GYROLESS_SOURCE_DIR) / "tests" / "golden"; }
 
-Table replay(const std::string& config_name) {
-  const fs::path out_dir = fs::path(::testing::TempDir()) / ("golden-" + config_name);
+// NAME = INPUT.CONFIG: INPUT.samples.csv replayed with INPUT.CONFIG.toml (regenerate.sh).
+std::string input_of(const std::string& name) { return name.substr(0, name.find('.')); }
+
+Table replay(const std::string& name) {
+  const fs::path out_dir = fs::path(::testing::TempDir()) / ("golden-" + name);
   fs::create_directories(out_dir);
   const fs::path out = out_dir / "rates.csv";
   const std::string cmd = std::string(GYROLESSD_PATH) + " --log-level warn --config " +
-                          (golden_dir() / ("rocket2." + config_name + ".toml")).string() +
-                          " --replay " + (golden_dir() / "rocket2.samples.csv").string() +
+                          (golden_dir() / (name + ".toml")).string() + " --replay " +
+                          (golden_dir() / (input_of(name) + ".samples.csv")).string() +
                           " --output " + out.string();
   EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
   return read_csv(out);
@@ -70,7 +73,7 @@ class GoldenReplay : public ::testing::TestWithParam<std::string> {};
 TEST_P(GoldenReplay, MatchesTheCommittedOutput) {
   const std::string name = GetParam();
   const Table got = replay(name);
-  const Table want = read_csv(golden_dir() / ("rocket2." + name + ".rates.csv.chk"));
+  const Table want = read_csv(golden_dir() / (name + ".rates.csv.chk"));
   ASSERT_EQ(got.header, want.header);
   ASSERT_EQ(got.rows.size(), want.rows.size());
   const int first_exact = column(want, "clusters");
@@ -96,20 +99,29 @@ TEST_P(GoldenReplay, MatchesTheCommittedOutput) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Methods, GoldenReplay,
-                         ::testing::Values("gls", "ml", "closed-form", "fixed-only"),
-                         [](const auto& param_info) {
-                           std::string n = param_info.param;
-                           for (char& ch : n)
-                             if (ch == '-') ch = '_';
-                           return n;
-                         });
+std::string test_name(const ::testing::TestParamInfo<std::string>& info) {
+  std::string n = info.param;
+  for (char& ch : n)
+    if (ch == '-' || ch == '.') ch = '_';
+  return n;
+}
 
-TEST(GoldenReplay, CommittedGlsOutputAgreesWithTheTruth) {
-  // The golden file is not just "what the code did once": GLS's rates must lie within 5 of
-  // their own reported sigmas of the simulator's truth at every sample.
-  const Table est = read_csv(golden_dir() / "rocket2.gls.rates.csv.chk");
-  const Table truth = read_csv(golden_dir() / "rocket2.truth.csv");
+INSTANTIATE_TEST_SUITE_P(Methods, GoldenReplay,
+                         ::testing::Values("rocket2.gls", "rocket2.ml", "rocket2.closed-form",
+                                           "rocket2.fixed-only"),
+                         test_name);
+// Sensor faults (FDIR on): V1 stuck on the only cluster; F2.y biased on one of two, mean fusion.
+INSTANTIATE_TEST_SUITE_P(SensorFaults, GoldenReplay,
+                         ::testing::Values("stuck1.gls", "bias2.gls-mean"), test_name);
+
+constexpr unsigned kFlagSensorIsolated = 1u << 11;  // docs/conventions.md
+
+// The golden files are not just "what the code did once": GLS's rates must lie within 5 of
+// their own reported sigmas of the simulator's truth at every sample; no estimate before the
+// fault carries sensor-isolated (bit 11) and, from isolated_from on, every one does.
+void expect_agrees_with_truth(const std::string& name, double fault_at, double isolated_from) {
+  const Table est = read_csv(golden_dir() / (name + ".rates.csv.chk"));
+  const Table truth = read_csv(golden_dir() / (input_of(name) + ".truth.csv"));
   ASSERT_EQ(est.rows.size(), truth.rows.size());
   for (const std::string axis : {"p", "q", "r"}) {
     const int ce = column(est, axis), cs = column(est, "sigma_" + axis), ct = column(truth, axis);
@@ -117,9 +129,57 @@ TEST(GoldenReplay, CommittedGlsOutputAgreesWithTheTruth) {
       const double e = std::stod(est.rows[r][static_cast<std::size_t>(ce)]);
       const double s = std::stod(est.rows[r][static_cast<std::size_t>(cs)]);
       const double t = std::stod(truth.rows[r][static_cast<std::size_t>(ct)]);
-      EXPECT_LT(std::abs(e - t), 5.0 * s) << axis << " at line " << r + 2;
+      EXPECT_LT(std::abs(e - t), 5.0 * s) << name << ": " << axis << " at line " << r + 2;
     }
   }
+  const int tcol = column(est, "t"), fcol = column(est, "flags");
+  std::size_t isolated = 0, after = 0;
+  for (std::size_t r = 0; r < est.rows.size(); ++r) {
+    const bool bit = std::stoul(est.rows[r][static_cast<std::size_t>(fcol)]) & kFlagSensorIsolated;
+    const double t = std::stod(est.rows[r][static_cast<std::size_t>(tcol)]);
+    if (t >= isolated_from) {
+      ++after;
+      isolated += bit;
+    } else if (t < fault_at) {
+      EXPECT_FALSE(bit) << name << ": sensor-isolated before the fault, line " << r + 2;
+    }
+  }
+  EXPECT_EQ(isolated, after) << name;
+}
+
+TEST(GoldenReplay, CommittedGlsOutputAgreesWithTheTruth) {
+  expect_agrees_with_truth("rocket2.gls", 1e9, 1e9);
+}
+
+TEST(GoldenReplay, FdirOffReproducesTheOutputOfBeforeFdirBitForBit) {
+  // rocket2's expected outputs were written before FDIR existed ([fdir] enabled = false must
+  // reproduce them exactly: same text, not just within the tolerance above).
+  for (const std::string name : {"rocket2.gls", "rocket2.ml"}) {
+    const fs::path dir = fs::path(::testing::TempDir()) / ("golden-fdir-off-" + name);
+    fs::create_directories(dir);
+    {
+      std::ifstream in(golden_dir() / (name + ".toml"));
+      std::ofstream cfg(dir / "config.toml");
+      cfg << in.rdbuf() << "\n[fdir]\nenabled = false\n";
+    }
+    const fs::path out = dir / "rates.csv";
+    const std::string cmd = std::string(GYROLESSD_PATH) + " --log-level warn --config " +
+                            (dir / "config.toml").string() + " --replay " +
+                            (golden_dir() / "rocket2.samples.csv").string() + " --output " +
+                            out.string();
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    std::ifstream got(out), want(golden_dir() / (name + ".rates.csv.chk"));
+    std::stringstream g, w;
+    g << got.rdbuf();
+    w << want.rdbuf();
+    EXPECT_EQ(g.str(), w.str()) << name;
+  }
+}
+
+TEST(GoldenReplay, CommittedFaultOutputsAgreeWithTheTruthAndSayIsolated) {
+  // Fault at 0.05 s; isolation allowed 20 ms as in the HIL expectations (docs/hil.md).
+  expect_agrees_with_truth("stuck1.gls", 0.05, 0.07);
+  expect_agrees_with_truth("bias2.gls-mean", 0.05, 0.07);
 }
 
 }  // namespace

@@ -2,8 +2,8 @@
 // reassembly, fed with arbitrary frame sequences (can-protocol/fuzz/run.sh).
 //
 // The first input byte picks one of four intakes (counter-gap limit 1, 2, 100 or 32767, with
-// the content checks on or off). The rest is a sequence of records; the first byte of each
-// picks what it is:
+// the content checks on or off; the last one leaves flagged sensors out instead of rejecting).
+// The rest is a sequence of records; the first byte of each picks what it is:
 //   op % 4 == 0  raw frame:   flags, id (4), len, data...  (anything, including impossible
 //                             frames: wrong lengths, FD remote frames, ids beyond 29 bits)
 //   op % 4 == 1  valid FD sample built from the following bytes (so that the CRC passes and
@@ -84,6 +84,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       o.require_drive_lock = gap != 2;
       o.reject_saturated = gap != 100;
       o.reject_sensor_fault = gap != 100;
+      o.exclude_flagged_sensors = gap == 32767;  // FDIR on: flagged sensors leave the sample
       v.emplace_back(specs, o);
     }
     return v;
@@ -116,6 +117,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         }
         for (int j = 0; j < 3; ++j) check(out.phase_rad[j] >= 0.0 && out.phase_rad[j] < 6.2832);
         check(std::isfinite(out.t) && out.t >= 0.0);
+        // Only an excluding intake leaves channels out, never all 21 of them.
+        check(out.excluded_channels < (1u << can::kSampleChannels) - 1u);
+        check(out.excluded_channels == 0 || intake.options().exclude_flagged_sensors);
         break;
       }
       case can::Disposition::kPending:

@@ -172,6 +172,7 @@ IntakeResult SampleIntake::finish(std::size_t index, const SamplePayload& p, Sam
   if (phase != Reject::kNone) return reject(index, slot.id, phase);
 
   bool at_rail = false;
+  std::uint32_t rail_channels = 0;
   const ChannelScale& scale = slot.scale;
   for (std::size_t c = 0; c < kSampleChannels; ++c) {
     const std::int16_t v = p.counts[c];
@@ -180,14 +181,33 @@ IntakeResult SampleIntake::finish(std::size_t index, const SamplePayload& p, Sam
     }
     if (v == scale.min_count[c] || v == scale.max_count[c]) {
       at_rail = true;
+      rail_channels |= 1u << c;
       cc.problem_mask = static_cast<std::uint8_t>(cc.problem_mask | (1u << (c / 3)));
     }
   }
-  if (options_.reject_sensor_fault && (p.status & kStatusFaultMask) != 0) {
-    return reject(index, slot.id, Reject::kSensorFault);
-  }
-  if (options_.reject_saturated && (at_rail || (p.status & kStatusSaturatedMask) != 0)) {
-    return reject(index, slot.id, Reject::kSaturated);
+  std::uint32_t excluded = 0;
+  if (options_.exclude_flagged_sensors) {
+    // The flagged sensors leave the sample, not the frame: a status bit takes the whole
+    // sensor, a count at the rail that axis.
+    for (std::size_t i = 0; i < kSampleSensors; ++i) {
+      const bool faulted = options_.reject_sensor_fault && (p.status & status_fault(i)) != 0;
+      const bool saturated = options_.reject_saturated && (p.status & status_saturated(i)) != 0;
+      if (faulted || saturated) excluded |= 7u << (3 * i);
+    }
+    if (options_.reject_saturated) excluded |= rail_channels;
+    if (excluded == (1u << kSampleChannels) - 1u) {  // nothing usable is left
+      return reject(index, slot.id,
+                    options_.reject_sensor_fault && (p.status & kStatusFaultMask) != 0
+                        ? Reject::kSensorFault
+                        : Reject::kSaturated);
+    }
+  } else {
+    if (options_.reject_sensor_fault && (p.status & kStatusFaultMask) != 0) {
+      return reject(index, slot.id, Reject::kSensorFault);
+    }
+    if (options_.reject_saturated && (at_rail || (p.status & kStatusSaturatedMask) != 0)) {
+      return reject(index, slot.id, Reject::kSaturated);
+    }
   }
 
   out.cluster_id = slot.id;
@@ -204,6 +224,7 @@ IntakeResult SampleIntake::finish(std::size_t index, const SamplePayload& p, Sam
   }
   out.status = p.status;
   out.missing_before = order.missing;
+  out.excluded_channels = excluded;
   ++counters_.samples;
   ++cc.samples;
   cc.last_reject = Reject::kNone;

@@ -471,6 +471,42 @@ TEST_F(Intake, OptionsTurnContentChecksOff) {
   EXPECT_EQ(unchecked.push(make_sample_frame(1, odd), out).disposition, Disposition::kSample);
 }
 
+TEST_F(Intake, FlaggedSensorsLeaveTheSampleNotTheFrameWhenExcluding) {
+  // [fdir] enabled: a status bit takes its whole sensor out, a count at the rail its axis; the
+  // frame is rejected only when nothing is left, and the rest of it is used as it came.
+  IntakeOptions o;
+  o.exclude_flagged_sensors = true;
+  SampleIntake fdir(specs, o);
+  std::uint32_t k = 0;
+  SamplePayload s = sample(k++);
+  s.status = static_cast<std::uint16_t>(s.status | status_saturated(3) | status_fault(5));
+  s.counts[3 * 1 + 2] = 2047;  // F1.z at the rail
+  ASSERT_EQ(fdir.push(make_sample_frame(1, s), out).disposition, Disposition::kSample);
+  EXPECT_EQ(out.excluded_channels, (7u << 9) | (7u << 15) | (1u << 5));
+  EXPECT_EQ(out.cluster_sample().excluded_channels, out.excluded_channels);
+  EXPECT_EQ(fdir.cluster_counters()[0].problem_mask, (1u << 3) | (1u << 5) | (1u << 1));
+  EXPECT_DOUBLE_EQ(out.y[0], s.counts[0] * kPaperLsb);  // the rest is the frame's
+  // A clean frame again: nothing excluded.
+  ASSERT_EQ(fdir.push(make_sample_frame(1, sample(k++)), out).disposition, Disposition::kSample);
+  EXPECT_EQ(out.excluded_channels, 0u);
+  // Every sensor flagged: nothing usable, the frame is rejected.
+  s = sample(k++);
+  s.status = static_cast<std::uint16_t>(s.status | kStatusSaturatedMask);
+  expect_reject(fdir.push(make_sample_frame(1, s), out), Reject::kSaturated);
+  s = sample(k++);
+  s.status = static_cast<std::uint16_t>(s.status | kStatusFaultMask);
+  expect_reject(fdir.push(make_sample_frame(1, s), out), Reject::kSensorFault);
+  // reject_saturated = false: saturated values are used as they are, not left out.
+  IntakeOptions keep = o;
+  keep.reject_saturated = false;
+  SampleIntake lenient(specs, keep);
+  s = sample(0);
+  s.status = static_cast<std::uint16_t>(s.status | status_saturated(2));
+  s.counts[0] = 2047;
+  ASSERT_EQ(lenient.push(make_sample_frame(1, s), out).disposition, Disposition::kSample);
+  EXPECT_EQ(out.excluded_channels, 0u);
+}
+
 TEST_F(Intake, PhaseCheckToleratesASmallGapAndRealJitter) {
   expect_sample(push_fd(1, sample(0)), 1, sample(0));
   expect_sample(push_fd(1, sample(3)), 1, sample(3));  // gap of 2 samples: still checked

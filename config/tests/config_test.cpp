@@ -670,3 +670,53 @@ TEST(Config, NamesTables) {
 
 }  // namespace
 }  // namespace gyroless
+
+namespace gyroless {
+namespace {
+
+TEST(ConfigFdir, OnByDefaultWithTheDocumentedValues) {
+  const Config c = parse_config(kValid, "config.toml");
+  const FdirOptions& f = c.estimator.fdir;
+  EXPECT_TRUE(f.enabled);
+  EXPECT_DOUBLE_EQ(f.false_alarm, 1e-7);
+  EXPECT_EQ(f.isolate_failures, 3);
+  EXPECT_EQ(f.isolate_window, 8);
+  EXPECT_EQ(f.readmit_samples, 200);
+  EXPECT_EQ(f.latch_after, 3);
+  EXPECT_EQ(f.stuck_samples, 8);
+  EXPECT_TRUE(c.can.intake.exclude_flagged_sensors);  // status bits leave the sensor out
+}
+
+TEST(ConfigFdir, EveryKeyIsReadAndOffRestoresFrameRejection) {
+  const Config c = parse_config(std::string(kValid) +
+                                    "\n[fdir]\nenabled = false\nfalse_alarm = 1e-9\n"
+                                    "isolate_failures = 4\nisolate_window = 16\n"
+                                    "readmit_samples = 50\nlatch_after = 0\nstuck_samples = 0\n",
+                                "config.toml");
+  const FdirOptions& f = c.estimator.fdir;
+  EXPECT_FALSE(f.enabled);
+  EXPECT_DOUBLE_EQ(f.false_alarm, 1e-9);
+  EXPECT_EQ(f.isolate_failures, 4);
+  EXPECT_EQ(f.isolate_window, 16);
+  EXPECT_EQ(f.readmit_samples, 50);
+  EXPECT_EQ(f.latch_after, 0);
+  EXPECT_EQ(f.stuck_samples, 0);
+  EXPECT_FALSE(c.can.intake.exclude_flagged_sensors);
+}
+
+TEST(ConfigFdir, BadValuesNameTheirLine) {
+  const std::string base = std::string(kValid) + "\n[fdir]\n";  // [fdir] on line 18
+  expect_single(diagnostics_of(base + "false_alarm = 0.5\n"), 19, "fdir.false_alarm", "0.01");
+  expect_single(diagnostics_of(base + "isolate_window = 0\n"), 19, "fdir.isolate_window", "1");
+  expect_single(diagnostics_of(base + "isolate_failures = 9\nisolate_window = 8\n"), 19,
+                "fdir.isolate_failures", "isolate_window");
+  expect_single(diagnostics_of(base + "latch_after = -1\n"), 19, "fdir.latch_after", "0");
+  expect_single(diagnostics_of(base + "enabled = 1\n"), 19, "fdir.enabled", "boolean");
+  const auto unknown = diagnostics_of(base + "readmit = 5\n");
+  ASSERT_EQ(unknown.size(), 1u);
+  EXPECT_NE(unknown[0].message.find("readmit_samples"), std::string::npos)
+      << unknown[0].to_string();
+}
+
+}  // namespace
+}  // namespace gyroless

@@ -134,7 +134,7 @@ void Engine::assemble(const can::Sample& s, double now) noexcept {
   }
   const bool was_pending = pipeline_.pending();
   const std::int64_t started = monotonic_ns();
-  const auto pushed = pipeline_.push(s.cluster_id, t, s.y, s.phase_rad);
+  const auto pushed = pipeline_.push(s.cluster_id, t, s.y, s.phase_rad, s.excluded_channels);
   switch (pushed.status) {
     case PushStatus::kAccepted: break;
     case PushStatus::kDuplicate: ++counters_.duplicates; return;
@@ -160,6 +160,9 @@ void Engine::assemble(const can::Sample& s, double now) noexcept {
 
 void Engine::estimated(const Estimate* e, double now, std::int64_t started_ns) noexcept {
   if (e == nullptr) return;
+  if (observer_ != nullptr) {
+    for (const auto& ev : pipeline_.fdir_events()) observer_->fdir_event(ev);
+  }
   const auto ns = static_cast<std::uint64_t>(std::max<std::int64_t>(0, monotonic_ns() - started_ns));
   counters_.estimation_ns += ns;
   counters_.estimation_max_ns = std::max(counters_.estimation_max_ns, ns);

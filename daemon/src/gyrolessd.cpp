@@ -211,6 +211,13 @@ int gyrolessd_main(int argc, char** argv) {
 
   ReplayOptions options;
   options.on_error = [&](const std::string& m) { log->error("{}", m); };
+  options.on_event = [&](const std::string& m, bool warning) {
+    if (warning) {
+      log->warn("{}", m);
+    } else {
+      log->info("{}", m);
+    }
+  };
   ReplayResult result;
   try {
     log->info("replaying {} -> {}", replay_path, output_path);

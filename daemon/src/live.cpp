@@ -197,6 +197,7 @@ class Live final : public OutputSink, public EngineObserver {
   void cluster_stale(std::size_t index, std::uint16_t id, bool stale) noexcept override;
   void rejected(std::uint16_t cluster, can::Reject why) noexcept override;
   void state_changed(can::DaemonState state) noexcept override;
+  void fdir_event(const Pipeline::ClusterFdirEvent& event) noexcept override;
 
  private:
   bool open_port(Port& p, const Config& cfg, std::string* why);
@@ -403,6 +404,20 @@ void Live::rejected(std::uint16_t cluster, can::Reject why) noexcept {
   last = now;
   log_.warn("cluster {}: rejected frame: {} ({}); further {} rejections are counted in the stats",
             cluster, can::reject_name(why), can::to_string(why), can::reject_name(why));
+}
+
+void Live::fdir_event(const Pipeline::ClusterFdirEvent& ev) noexcept {
+  // Once per change (the estimator reports transitions, not samples): no rate limit needed.
+  try {
+    bool warning = false;
+    const std::string text = describe_fdir_event(ev.cluster, ev.event, &warning);
+    if (warning) {
+      log_.warn("{}", text);
+    } else {
+      log_.info("{}", text);
+    }
+  } catch (...) {  // (formatting allocates: a failure loses one log line, nothing else)
+  }
 }
 
 void Live::state_changed(can::DaemonState state) noexcept {

@@ -16,6 +16,13 @@ namespace gyroless {
 Estimate estimate_closed_form(const ClusterGeometry& g, const ClusterSample& s,
                               const EstimatorOptions& o, const Vec3* /*hint*/) noexcept {
   if (!detail::plausible(s)) return detail::invalid_estimate(s.t, kFlagInvalidInput);
+  // Excluded channels (status bits): every formula needs all four fixed sensors; a vibrator
+  // left out drops its two rate channels, as a vibrator at cos ~ 0 does.
+  const std::uint32_t fixed = detail::sensor_channels(0) | detail::sensor_channels(1) |
+                              detail::sensor_channels(2) | detail::sensor_channels(3);
+  if ((s.excluded_channels & fixed) != 0) {
+    return detail::invalid_estimate(s.t, kFlagNoRate | kFlagSensorIsolated);
+  }
 
   // Linear map (w, alpha) = K y for this sample's phases.
   Eigen::Matrix<double, 6, kChannels> k = Eigen::Matrix<double, 6, kChannels>::Zero();
@@ -25,7 +32,9 @@ Estimate estimate_closed_form(const ClusterGeometry& g, const ClusterSample& s,
   for (int j = 0; j < 3; ++j) {
     const double sn = std::sin(s.phase_rad[j]);
     const double cs = std::cos(s.phase_rad[j]);
-    usable[static_cast<std::size_t>(j)] = std::abs(cs) >= o.closed_form_min_cos;
+    usable[static_cast<std::size_t>(j)] =
+        std::abs(cs) >= o.closed_form_min_cos &&
+        (s.excluded_channels & detail::sensor_channels(vibrating_sensor(j))) == 0;
     if (std::abs(sn) > o.closed_form_max_sin) flags |= kFlagOffPhaseLock;
   }
   // Rate component i is carried by (vibrator a, axis b) with sign +1 and (vibrator b, axis a)
@@ -66,8 +75,10 @@ Estimate estimate_closed_form(const ClusterGeometry& g, const ClusterSample& s,
     k(3 + i, channel_index(0, a)) += 0.5 / g.spacing_m[b];
   }
 
+  if (s.excluded_channels != 0) flags |= kFlagSensorIsolated;
   Estimate e;
   e.t = s.t;
+  e.excluded_channels = s.excluded_channels;
   const Vec6 x = k * s.y;
   e.w = x.head<3>();
   e.alpha = x.tail<3>();

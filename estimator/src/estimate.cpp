@@ -8,7 +8,7 @@
 namespace gyroless {
 
 std::string describe_flags(std::uint32_t flags) {
-  static constexpr std::array<std::pair<std::uint32_t, const char*>, 11> names{{
+  static constexpr std::array<std::pair<std::uint32_t, const char*>, 12> names{{
       {kFlagSignAmbiguous, "sign-ambiguous"},
       {kFlagSignFromHint, "sign-from-hint"},
       {kFlagOffPhaseLock, "off-phase-lock"},
@@ -20,6 +20,7 @@ std::string describe_flags(std::uint32_t flags) {
       {kFlagDegraded, "degraded"},
       {kFlagOutlierRejected, "outlier-rejected"},
       {kFlagPoorFit, "poor-fit"},
+      {kFlagSensorIsolated, "sensor-isolated"},
   }};
   std::string out;
   for (const auto& [bit, name] : names) {

@@ -47,6 +47,13 @@ Eigen::Matrix<double, 3, 9> alpha_jacobian() noexcept {
 Estimate estimate_fixed_only(const ClusterGeometry& g, const ClusterSample& s,
                              const EstimatorOptions& o, const Vec3* hint) noexcept {
   if (!detail::plausible(s)) return detail::invalid_estimate(s.t, kFlagInvalidInput);
+  // All four fixed sensors are needed (excluded channels: status bits); the vibrating ones are
+  // not used, so their exclusion changes nothing.
+  const std::uint32_t fixed = detail::sensor_channels(0) | detail::sensor_channels(1) |
+                              detail::sensor_channels(2) | detail::sensor_channels(3);
+  if ((s.excluded_channels & fixed) != 0) {
+    return detail::invalid_estimate(s.t, kFlagNoRate | kFlagSensorIsolated);
+  }
 
   const Mat3 m = detail::fixed_sensor_matrix(g, s.y);
   const Mat3 ms = 0.5 * (m + m.transpose());

@@ -171,6 +171,11 @@ Estimate Fuser::fuse(std::span<const Estimate> estimates, std::span<bool> reject
   out.alpha = x.tail<3>();
   out.cov = cov;
   out.clusters = used;
+  // sensor-isolated: of the clusters that contributed (not of those rejected as outliers).
+  for (int i = 0; i < m; ++i) {
+    const int k = index_[static_cast<std::size_t>(i)];
+    if (k >= 0) flags |= estimates[static_cast<std::size_t>(k)].flags & kFlagSensorIsolated;
+  }
   flags |= all_ambiguous & kFlagSignAmbiguous;
   if (used < expected) flags |= kFlagDegraded;
   out.flags = flags;

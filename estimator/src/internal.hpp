@@ -8,8 +8,10 @@
 
 #include <Eigen/Cholesky>
 
+#include <array>
 #include <cmath>
 #include <cstddef>
+#include <memory>
 
 namespace gyroless::detail {
 
@@ -149,7 +151,7 @@ inline Quality quality_from_flags(std::uint32_t flags) noexcept {
   constexpr std::uint32_t invalid = kFlagInvalidInput | kFlagNoRate | kFlagWarmingUp;
   constexpr std::uint32_t degraded = kFlagSignAmbiguous | kFlagSignFromHint | kFlagOffPhaseLock |
                                      kFlagIllConditioned | kFlagNotConverged | kFlagDegraded |
-                                     kFlagPoorFit;
+                                     kFlagPoorFit | kFlagSensorIsolated;
   if (flags & invalid) return Quality::kInvalid;
   if (flags & degraded) return Quality::kDegraded;
   return Quality::kGood;
@@ -180,11 +182,55 @@ inline std::uint32_t resolve_ambiguous_sign(Vec3& w, const Vec3* hint, bool keep
 }
 
 using Vec9 = Eigen::Matrix<double, 9, 1>;
+using Mat9 = Eigen::Matrix<double, 9, 9>;
+
+/// Every channel of a cluster (the mask of bits 3 * sensor + axis).
+inline constexpr std::uint32_t kAllChannels = (1u << kChannels) - 1u;
+/// The three channels of a sensor in a channel mask.
+constexpr std::uint32_t sensor_channels(int sensor) noexcept { return 7u << (3 * sensor); }
 
 /// estimate_ml, optionally weighting (GLS) with the model of a previous fit `prior` =
 /// (f0, alpha, w) instead of the measurements, in a single pass; returns this fit in `fitted`.
 Estimate estimate_ml_with_prior(const ClusterGeometry& g, const ClusterSample& s,
                                 const EstimatorOptions& o, bool error_aware, const Vec3* hint,
                                 const Vec9* prior, Vec9* fitted) noexcept;
+
+/// What estimate_ml_masked takes beyond the sample.
+struct MlRequest {
+  const Vec3* hint{nullptr};   // previous rate, for the sign where the data cannot fix it
+  const Vec9* prior{nullptr};  // GLS: weight with this fit's model (single pass)
+  std::uint32_t excluded{0};   // channels left out of the fit (bit 3 * sensor + axis)
+  /// Starting rate for Newton; null: this sample's direct (unweighted, all-sensor) solution,
+  /// which a faulty sensor would spoil, so a masked fit is given a recent fit's rate.
+  const Vec3* start{nullptr};
+};
+
+/// What a fit leaves for fault detection (fdir.cpp).
+struct FitInfo {
+  Vec9 theta{Vec9::Zero()};                 // f0, alpha, w
+  std::array<double, kSensors> chi2_sensor{};  // r_i^T W_i r_i (0 for excluded sensors)
+  Channels prediction{Channels::Zero()};    // h_i(theta) of every sensor, excluded ones too
+  int dof{0};                               // included channels - 9
+};
+
+/// ML / GLS on the channels not in req.excluded nor s.excluded_channels, with the weights and covariance of that
+/// subset; `fitted` and `info` may be null. A subset that does not determine f0, alpha and w
+/// gives an invalid estimate (kFlagNoRate | kFlagIllConditioned); an estimate with channels
+/// excluded carries kFlagSensorIsolated and Estimate::excluded_channels. With nothing
+/// excluded the result is the unmasked one, bit for bit.
+Estimate estimate_ml_masked(const ClusterGeometry& g, const ClusterSample& s,
+                            const EstimatorOptions& o, bool error_aware, const MlRequest& req,
+                            Vec9* fitted, FitInfo* info) noexcept;
+
+/// ML / GLS with sensor fault detection, isolation and recovery (fdir.cpp).
+std::unique_ptr<ClusterEstimator> make_fdir_estimator(Method m, const ClusterGeometry& g,
+                                                      const EstimatorOptions& o);
+
+/// The exact sensor model of equations.md s.2 and its Jacobian in theta = (f0, alpha, w), for
+/// the bound and the fault tests (independent of the estimator's reduced algebra).
+Vec3 exact_model(const SensorKinematics& k, std::size_t i, const Vec3& f0, const Vec3& alpha,
+                 const Vec3& w) noexcept;
+Eigen::Matrix<double, 3, 9> exact_jacobian(const SensorKinematics& k, std::size_t i,
+                                           const Vec3& w) noexcept;
 
 }  // namespace gyroless::detail

@@ -41,6 +41,12 @@ class MerhavEstimator final : public ClusterEstimator {
 
   Estimate update(const ClusterSample& s, const Vec3* /*hint*/) noexcept override {
     if (!detail::plausible(s)) return detail::invalid_estimate(s.t, kFlagInvalidInput);
+    // A window averages every channel over one period: a sample with a sensor excluded
+    // (status bits) cannot be part of one. The window starts again after it.
+    if (s.excluded_channels != 0) {
+      reset();
+      return detail::invalid_estimate(s.t, kFlagNoRate | kFlagSensorIsolated);
+    }
     if (count_ > 0) {
       const ClusterSample& prev = at(count_ - 1);
       const Vec3 step = (s.phase_rad - prev.phase_rad).unaryExpr(&wrap_positive);
@@ -217,6 +223,11 @@ class GlsEstimator final : public ClusterEstimator {
 
 std::unique_ptr<ClusterEstimator> make_estimator(Method method, const ClusterGeometry& geometry,
                                                  const EstimatorOptions& options) {
+  // Fault detection and isolation need the residuals of a fit: ML and GLS. The other methods
+  // take the frames' status exclusions where their formulas allow (docs/estimators.md).
+  if (options.fdir.enabled && (method == Method::kML || method == Method::kGLS)) {
+    return detail::make_fdir_estimator(method, geometry, options);
+  }
   if (method == Method::kMerhav) return std::make_unique<MerhavEstimator>(geometry, options);
   if (method == Method::kGLS) return std::make_unique<GlsEstimator>(geometry, options);
   return std::make_unique<StatelessEstimator>(method, geometry, options);

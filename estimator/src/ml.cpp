@@ -23,6 +23,7 @@
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
+#include <bit>
 #include <type_traits>
 #include <utility>
 
@@ -92,6 +93,39 @@ void set_weights(Weights& wt, const SensorUncertainty& u, const Forces& f) noexc
     wt.e[3][i] = c01 * inv_det;
     wt.e[4][i] = c02 * inv_det;
     wt.e[5][i] = (m01 * m02 - m00 * m12) * inv_det;
+  }
+}
+
+/// Channels excluded from the fit (FDIR, the frame's status bits): bit 3 i + a is axis a of
+/// sensor i. A whole sensor gets weight 0; a single axis the inverse of the covariance of the
+/// sensor's other axes (the 2x2 or 1x1 sub-block), so its correlation with them is dropped too.
+/// `f` (GLS) gives the covariance at each sensor's force; null: the white variance (ML). Does
+/// nothing for an empty mask (the unmasked path stays bit for bit what it was).
+void apply_exclusions(Weights& wt, const SensorUncertainty& u, const Forces* f,
+                      std::uint32_t excluded) noexcept {
+  if (excluded == 0) return;
+  for (int i = 0; i < kSensors; ++i) {
+    const std::uint32_t axes = (excluded >> (3 * i)) & 7u;
+    if (axes == 0) continue;
+    const auto ui = static_cast<std::size_t>(i);
+    for (std::size_t k = 0; k < 6; ++k) wt.e[k][ui] = 0.0;
+    if (axes == 7u) continue;
+    Mat3 c = Mat3::Identity() * u.white_variance();
+    if (f != nullptr) c = u.covariance(Vec3(f->f[0][ui], f->f[1][ui], f->f[2][ui]));
+    std::array<int, 3> keep{};
+    int n = 0;
+    for (int a = 0; a < 3; ++a)
+      if ((axes & (1u << a)) == 0) keep[static_cast<std::size_t>(n++)] = a;
+    if (n == 1) {
+      const int a = keep[0];
+      wt.e[static_cast<std::size_t>(sym6(a, a))][ui] = 1.0 / c(a, a);
+    } else {  // n == 2
+      const int a = keep[0], b = keep[1];
+      const double det = c(a, a) * c(b, b) - c(a, b) * c(a, b);
+      wt.e[static_cast<std::size_t>(sym6(a, a))][ui] = c(b, b) / det;
+      wt.e[static_cast<std::size_t>(sym6(b, b))][ui] = c(a, a) / det;
+      wt.e[static_cast<std::size_t>(sym6(a, b))][ui] = -c(a, b) / det;
+    }
   }
 }
 
@@ -400,7 +434,20 @@ void subtract_upper(Out&& out, const Src& src, const Y& y, const Y& z) noexcept 
   }
 }
 
-void reduce(const Design& d, const Weights& wt, Reduced& red) noexcept {
+/// With channels excluded, the remaining sensors may not determine f0 or alpha: a pivot of an
+/// LDL^T below 1e-10 of its diagonal says so.
+bool well_determined(const Mat3& m) noexcept {
+  const double d0 = m(0, 0);
+  if (!(d0 > 0.0)) return false;
+  const double l10 = m(0, 1) / d0, l20 = m(0, 2) / d0;
+  const double d1 = m(1, 1) - l10 * l10 * d0;
+  if (!(d1 > 1e-10 * m(1, 1))) return false;
+  const double l21 = (m(1, 2) - l20 * l10 * d0) / d1;
+  const double d2 = m(2, 2) - l20 * l20 * d0 - l21 * l21 * d1;
+  return d2 > 1e-10 * m(2, 2);
+}
+
+void reduce(const Design& d, const Weights& wt, Reduced& red, bool check_determined) noexcept {
   Vec15 b;
   accumulate(d, wt, red.n, b);
   // The Coriolis part is unobservable where fewer than two vibrators move (cos ~ 0): a weak
@@ -409,6 +456,10 @@ void reduce(const Design& d, const Weights& wt, Reduced& red) noexcept {
   // Eliminate u = (f0, alpha) in two 3x3 steps with closed-form inverses (no blocked solvers
   // on this path): first f0 from (alpha, v), then alpha from v. Each step is a rank-3 update
   // of an upper triangle (subtract_upper); N's lower triangle is never formed or read.
+  if (check_determined && !well_determined(red.n.topLeftCorner<3, 3>())) {
+    red.ok = false;  // some channels excluded: the rest does not determine f0
+    return;
+  }
   const Mat3 ff_inv = sym_inverse(red.n.topLeftCorner<3, 3>());
   const Eigen::Matrix<double, 12, 3> nrf = red.n.block<3, 12>(0, 3).transpose();
   const Eigen::Matrix<double, 12, 3> xf_t = nrf.lazyProduct(ff_inv);  // (N_ff^-1 N_f,rest)^T
@@ -418,6 +469,10 @@ void reduce(const Design& d, const Weights& wt, Reduced& red) noexcept {
   const Vec3 bf = ff_inv.lazyProduct(b.head<3>());
   Eigen::Matrix<double, 12, 1> b1 = b.tail<12>();
   b1.noalias() -= nrf.lazyProduct(bf);
+  if (check_determined && !well_determined(n1.topLeftCorner<3, 3>())) {
+    red.ok = false;  // ... or alpha
+    return;
+  }
   red.aa_inv = sym_inverse(n1.topLeftCorner<3, 3>());
   const Mat3& aa_inv = red.aa_inv;
   if (!ff_inv.allFinite() || !aa_inv.allFinite()) {
@@ -568,22 +623,32 @@ Vec15 full_state(const Reduced& red, const Vec3& w) noexcept {
 }
 
 void set_weights_at(Weights& wt, const Design& d, const Vec15& x, const SensorUncertainty& u,
-                    const SensorKinematics& k) noexcept {
+                    const SensorKinematics& k, std::uint32_t excluded) noexcept {
   Forces f;
   for_each_prediction(d, x, [&](int i, const Vec3& ax) {
     f.set(i, ax + k.a_rel[static_cast<std::size_t>(i)]);
   });
   set_weights(wt, u, f);
+  apply_exclusions(wt, u, &f, excluded);
 }
 
-double chi_square(const Design& d, const Weights& wt, const Vec15& x) noexcept {
+/// The weighted residual sum of squares; with `info`, also each sensor's share and every
+/// sensor's model prediction (excluded ones too: their weight is 0, their prediction is not).
+double chi_square(const Design& d, const Weights& wt, const Vec15& x, const SensorKinematics& k,
+                  detail::FitInfo* info) noexcept {
   double chi2 = 0.0;
   for_each_prediction(d, x, [&](int i, const Vec3& ax) {
     const Vec3 r = d.rhs.segment<3>(3 * i) - ax;
-    chi2 += r.dot(wt.times(i, r));
+    const double q = r.dot(wt.times(i, r));
+    chi2 += q;
+    if (info != nullptr) {
+      info->chi2_sensor[static_cast<std::size_t>(i)] = q;
+      info->prediction.segment<3>(3 * i) = ax + k.a_rel[static_cast<std::size_t>(i)];
+    }
   });
   return chi2;
 }
+
 
 /// (w, alpha) covariance from the reduced problem at the last linearisation point of
 /// solve_rate (within 0.01 standard deviations of the solution, so the matrix differs from the
@@ -592,7 +657,7 @@ double chi_square(const Design& d, const Weights& wt, const Vec15& x) noexcept {
 ///   cov_ww = (G^T S G)^-1,
 /// and the profiled alpha = ba - xa v(w) gives
 ///   cov_aw = -xa G cov_ww,  cov_aa = aa_inv + xa G cov_ww G^T xa^T,
-/// algebraically identical to inverting the 9x9 information (rate_covariance below, which the
+/// algebraically identical to inverting the 9x9 information (rate_covariance in crb.cpp, which the
 /// Cramer-Rao bound uses), at a fraction of the cost.
 Mat6 reduced_covariance(const Reduced& red, const WSolution& sol) noexcept {
   const Mat3 cov_ww = sym_inverse(sol.h);
@@ -607,26 +672,6 @@ Mat6 reduced_covariance(const Reduced& red, const WSolution& sol) noexcept {
   return out;
 }
 
-/// (w, alpha) covariance from a 9x9 information of (f0, alpha, w): f0 is marginalised by its
-/// Schur complement, then the 2x2-block information of (alpha, w) is inverted blockwise with
-/// closed-form 3x3 inverses.
-Mat6 rate_covariance(const Mat9& n) noexcept {
-  const Mat3 ff_inv = n.topLeftCorner<3, 3>().inverse();
-  const Eigen::Matrix<double, 3, 6> x = ff_inv.lazyProduct(n.topRightCorner<3, 6>());
-  Mat6 info = n.bottomRightCorner<6, 6>();  // (alpha, w)
-  info.noalias() -= n.topRightCorner<3, 6>().transpose().lazyProduct(x);
-  const Mat3 aa_inv = info.topLeftCorner<3, 3>().inverse();
-  const Mat3 aw = info.topRightCorner<3, 3>();
-  const Mat3 cov_ww = (info.bottomRightCorner<3, 3>() - aw.transpose() * aa_inv * aw).inverse();
-  const Mat3 cov_aw = -aa_inv * aw * cov_ww;
-  Mat6 out;
-  out.topLeftCorner<3, 3>() = cov_ww;
-  out.topRightCorner<3, 3>() = cov_aw.transpose();
-  out.bottomLeftCorner<3, 3>() = cov_aw;
-  out.bottomRightCorner<3, 3>() = aa_inv - cov_aw * aw.transpose() * aa_inv;
-  return out;
-}
-
 }  // namespace
 
 Estimate estimate_ml(const ClusterGeometry& g, const ClusterSample& s, const EstimatorOptions& o,
@@ -638,26 +683,41 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
                                         const EstimatorOptions& o, bool error_aware,
                                         const Vec3* hint, const Vec9* prior,
                                         Vec9* fitted) noexcept {
+  MlRequest req;
+  req.hint = hint;
+  req.prior = prior;
+  return estimate_ml_masked(g, s, o, error_aware, req, fitted, nullptr);
+}
+
+Estimate detail::estimate_ml_masked(const ClusterGeometry& g, const ClusterSample& s,
+                                    const EstimatorOptions& o, bool error_aware,
+                                    const MlRequest& req, Vec9* fitted, FitInfo* info) noexcept {
   if (!detail::plausible(s)) return detail::invalid_estimate(s.t, kFlagInvalidInput);
+  const std::uint32_t excluded = (req.excluded | s.excluded_channels) & kAllChannels;
+  const int included = excluded == 0 ? kChannels : kChannels - std::popcount(excluded);
+  // f0, alpha and w need at least 9 channels; fewer cannot determine them.
+  if (included < 9) return detail::invalid_estimate(s.t, kFlagIllConditioned | kFlagNoRate);
   const SensorKinematics k = sensor_kinematics(g, s.phase_rad);
   const Design d = make_design(k, s.y);
 
   Weights wt;
   bool weights_from_model = false;
-  if (error_aware && prior != nullptr) {
+  if (error_aware && req.prior != nullptr) {
     // GLS weights from the model of a recent fit, evaluated at this sample's kinematics: they
     // do not depend on this sample's errors, so one pass is as unbiased as a reweighting.
     Vec15 xp;
-    xp.head<6>() = prior->head<6>();
-    xp.tail<9>() = v_of(prior->tail<3>());
-    set_weights_at(wt, d, xp, o.sensor, k);
+    xp.head<6>() = req.prior->head<6>();
+    xp.tail<9>() = v_of(req.prior->tail<3>());
+    set_weights_at(wt, d, xp, o.sensor, k, excluded);
     weights_from_model = true;
   } else if (error_aware) {
     Forces f;
     for (int i = 0; i < kSensors; ++i) f.set(i, sensor_of(s.y, i));
     set_weights(wt, o.sensor, f);
+    apply_exclusions(wt, o.sensor, &f, excluded);
   } else {
     wt.set_isotropic(1.0 / o.sensor.white_variance());
+    apply_exclusions(wt, o.sensor, nullptr, excluded);
   }
 
   Reduced red;
@@ -665,14 +725,19 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
   const int passes = error_aware && !weights_from_model ? 1 + std::max(0, o.gls_reweights) : 1;
   CostPair cost;
   for (int pass = 0; pass < passes; ++pass) {
-    if (pass > 0) set_weights_at(wt, d, full_state(red, sol.w), o.sensor, k);
-    reduce(d, wt, red);
+    if (pass > 0) set_weights_at(wt, d, full_state(red, sol.w), o.sensor, k, excluded);
+    reduce(d, wt, red, excluded != 0);
     if (!red.ok) return detail::invalid_estimate(s.t, kFlagIllConditioned | kFlagNoRate);
     // Start from the previous pass, else from the direct solution of this sample's linear
     // stage. (The previous sample's fit is a worse start: its distance to this optimum holds
-    // both samples' noise, and it takes 3 Newton iterations where this takes 2.)
+    // both samples' noise, and it takes 3 Newton iterations where this takes 2.) The direct
+    // solution uses every sensor: with some excluded, the caller's start (a recent fit) is
+    // used instead.
     const Vec3 w_start =
-        pass > 0 ? sol.w : starting_rate(red, k, s.y, weights_from_model ? prior : nullptr);
+        pass > 0 ? sol.w
+        : req.start != nullptr
+            ? *req.start
+            : starting_rate(red, k, s.y, weights_from_model ? req.prior : nullptr);
     sol = solve_rate(red, w_start, o.max_iterations);
     cost = reduced_cost_pair(red, sol.w);
     // Newton may settle in the mirrored basin when the start was signed wrongly.
@@ -686,21 +751,22 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
     }
   }
 
-  std::uint32_t flags = 0;
+  std::uint32_t flags = excluded != 0 ? kFlagSensorIsolated : 0u;
   if (sol.singular) {
     // Not even the magnitude is determined (w ~ 0 with no vibrator moving): no rate.
-    return detail::invalid_estimate(s.t, kFlagIllConditioned | kFlagNoRate);
+    return detail::invalid_estimate(s.t, flags | kFlagIllConditioned | kFlagNoRate);
   }
   const Vec15 x = full_state(red, sol.w);
   Estimate e;
   e.t = s.t;
   e.alpha = x.segment<3>(3);
   e.w = sol.w;
-  e.chi2 = chi_square(d, wt, x);
-  e.dof = kChannels - 9;
+  e.chi2 = chi_square(d, wt, x, k, info);
+  e.dof = included - 9;
   e.iterations = sol.iterations;
+  e.excluded_channels = excluded;
   if (!sol.converged) flags |= kFlagNotConverged;
-  if (e.chi2 > o.poor_fit_ratio * e.dof) flags |= kFlagPoorFit;
+  if (e.chi2 > o.poor_fit_ratio * std::max(e.dof, 1)) flags |= kFlagPoorFit;
 
   e.cov = reduced_covariance(red, sol);
   if (!e.cov.allFinite() || !e.w.allFinite() || !e.alpha.allFinite()) {
@@ -711,47 +777,16 @@ Estimate detail::estimate_ml_with_prior(const ClusterGeometry& g, const ClusterS
     // The data cannot tell w from -w well enough (cos ~ 0 on the vibrators that matter, or a
     // Coriolis signal small against the expected cross-axis leak). The magnitude is still
     // right; the sign follows the hint if there is one, else the better fit, and says so.
-    flags |= detail::resolve_ambiguous_sign(e.w, hint, true);
+    flags |= detail::resolve_ambiguous_sign(e.w, req.hint, true);
   }
   e.flags = flags;
   e.quality = detail::quality_from_flags(flags);
   if (fitted != nullptr) *fitted << x.head<6>(), sol.w;
-  return e;
-}
-
-// The bound is computed from the per-sensor Jacobian of the exact model, independently of the
-// reduced algebra the estimator uses, so the two check each other.
-namespace {
-
-Vec3 model(const SensorKinematics& k, std::size_t i, const Vec3& f0, const Vec3& alpha,
-           const Vec3& w) noexcept {
-  const Vec3& r = k.r[i];
-  return f0 + alpha.cross(r) + w.cross(w.cross(r)) + 2.0 * w.cross(k.v[i]) + k.a_rel[i];
-}
-
-Eigen::Matrix<double, 3, 9> jacobian(const SensorKinematics& k, std::size_t i, const Vec3& w) noexcept {
-  const Vec3& r = k.r[i];
-  Eigen::Matrix<double, 3, 9> h;
-  h.leftCols<3>().setIdentity();
-  h.middleCols<3>(3) = -skew(r);
-  h.rightCols<3>() = w.dot(r) * Mat3::Identity() + w * r.transpose() - 2.0 * r * w.transpose() -
-                     2.0 * skew(k.v[i]);
-  return h;
-}
-
-}  // namespace
-
-Mat6 cramer_rao_bound(const ClusterGeometry& g, const Vec3& phase, const Vec3& f0, const Vec3& w,
-                      const Vec3& alpha, const SensorUncertainty& u, bool error_aware) noexcept {
-  const SensorKinematics k = sensor_kinematics(g, phase);
-  Mat9 n = Mat9::Zero();
-  for (std::size_t i = 0; i < kSensors; ++i) {
-    const Mat3 cov = error_aware ? u.covariance(model(k, i, f0, alpha, w))
-                                 : Mat3(Mat3::Identity() * u.white_variance());
-    const Eigen::Matrix<double, 3, 9> h = jacobian(k, i, w);
-    n.noalias() += (h.transpose() * cov.inverse()).lazyProduct(h);
+  if (info != nullptr) {
+    info->theta << x.head<6>(), e.w;
+    info->dof = e.dof;
   }
-  return rate_covariance(n);
+  return e;
 }
 
 }  // namespace gyroless

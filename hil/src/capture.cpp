@@ -143,6 +143,7 @@ CaptureResult read_capture(std::istream& in, const std::string& name,
       have_rs = true;
       ++r.rate_state_frames;
       r.clusters_fused.push_back(s.clusters_fused);
+      r.flags.push_back(s.flags);
       append_time(rs_rows, static_cast<double>(us) * 1e-6);
       for (float v : s.w) append_value(rs_rows, v);
       for (float v : s.alpha) append_value(rs_rows, v);

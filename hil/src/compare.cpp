@@ -35,6 +35,9 @@ constexpr std::size_t kRequired = 1 + kAxes;
 constexpr std::size_t kSigma0 = kRequired;                // values[7..12]: sigma_*
 constexpr std::size_t kQualityOpt = 7;                    // index in kRatesOptional
 constexpr std::size_t kQuality = kRequired + kQualityOpt;  // values[14]
+constexpr std::size_t kFlagsOpt = 8;
+constexpr std::size_t kFlags = kRequired + kFlagsOpt;      // values[15]
+constexpr std::uint64_t kFlagSensorIsolated = 1u << 11;    // docs/conventions.md
 constexpr std::size_t kRatesValues = kRequired + std::size(kRatesOptional);
 
 using TruthRow = std::array<double, kRequired>;
@@ -166,6 +169,7 @@ CompareResult compare_streams(std::istream& truth, std::string truth_name, std::
     r.has_sigma = true;
     for (std::size_t i = 0; i < kAxes; ++i) r.has_sigma = r.has_sigma && rr.has_optional(i);
     r.has_quality = rr.has_optional(kQualityOpt);
+    r.has_flags = rr.has_optional(kFlagsOpt);
   };
   for (bool more = true; more;) {
     switch (rr.next(v, error)) {
@@ -186,6 +190,10 @@ CompareResult compare_streams(std::istream& truth, std::string truth_name, std::
     const auto quality = r.has_quality ? static_cast<std::size_t>(v[kQuality]) : (usable ? 0u : 2u);
     usable = quality < 2;
     ++r.quality[quality];
+    if (r.has_flags && (static_cast<std::uint64_t>(v[kFlags]) & kFlagSensorIsolated) != 0) {
+      if (r.sensor_isolated.count++ == 0) r.sensor_isolated.t_first = te;
+      r.sensor_isolated.t_last = te;
+    }
 
     // Advance the truth until it reaches te (or ends).
     while (!truth_done && (!b || (*b)[0] < te)) pull_truth();
@@ -403,6 +411,17 @@ std::string format_report(const CompareResult& r, std::span<const Threshold> thr
                               "counted as good, rows with `nan` as invalid.\n";
   o += "Invalid estimates hold no value: they are counted here and excluded from the error "
        "statistics.\n\n";
+  if (r.has_flags) {
+    if (r.sensor_isolated.count == 0)
+      o += "No estimate carries `sensor-isolated` (flag bit 11): every sensor of every "
+           "contributing cluster was used.\n\n";
+    else
+      o += fmt::format("**{} estimates ({}) carry `sensor-isolated`** (flag bit 11, t = {}): "
+                       "FDIR left a sensor of a contributing cluster out of them (the daemon's "
+                       "log names the sensor, the reason and the time).\n\n",
+                       r.sensor_isolated.count, share(r.sensor_isolated.count, r.rates.rows),
+                       span_text(r.sensor_isolated.t_first, r.sensor_isolated.t_last));
+  }
 
   o += fmt::format("## Error per axis\n\nOver the {} usable (good or degraded) estimates inside "
                    "the truth's span.\n\n",
@@ -494,6 +513,8 @@ std::string format_json(const CompareResult& r, std::span<const Threshold> thres
   o += fmt::format("  \"has_sigma\": {},\n  \"has_quality\": {},\n", r.has_sigma, r.has_quality);
   o += fmt::format("  \"quality\": {{\"good\": {}, \"degraded\": {}, \"invalid\": {}}},\n",
                    r.quality[0], r.quality[1], r.quality[2]);
+  o += "  \"sensor_isolated\": " +
+       (r.has_flags ? json_out_of_span(r.sensor_isolated) : std::string("null")) + ",\n";
   o += fmt::format("  \"matched\": {},\n  \"usable\": {},\n", r.matched, usable_count(r));
   o += "  \"before_truth\": " + json_out_of_span(r.before) + ",\n";
   o += "  \"after_truth\": " + json_out_of_span(r.after) + ",\n";
@@ -544,9 +565,10 @@ std::string format_json(const CompareResult& r, std::span<const Threshold> thres
 std::string format_summary(const CompareResult& r, std::span<const Threshold> thresholds,
                            std::span<const AcceptanceFailure> failures) {
   std::string o = fmt::format(
-      "compare: {} vs {}: {} estimates (good {}, degraded {}, invalid {}), {} inside the truth's "
-      "span, {} outside; {} bad input rows\n",
+      "compare: {} vs {}: {} estimates (good {}, degraded {}, invalid {}{}), {} inside the "
+      "truth's span, {} outside; {} bad input rows\n",
       r.rates.name, r.truth.name, r.rates.rows, r.quality[0], r.quality[1], r.quality[2],
+      r.has_flags ? fmt::format("; {} sensor-isolated", r.sensor_isolated.count) : std::string(),
       r.matched, r.before.count + r.after.count, r.bad_rows());
   o += fmt::format("{:<5} {:<8} {:>7} {:>10} {:>10} {:>10} {:>12} {:>7} {:>7} {:>7}\n", "axis",
                    "unit", "n", "RMS", "bias", "max|err|", "sign err", "1σ %", "2σ %", "3σ %");

@@ -6,37 +6,65 @@
 #include <spdlog/fmt/fmt.h>
 #include <toml++/toml.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 namespace gyroless::hil {
 
 std::optional<FaultKind> parse_fault(std::string_view n) noexcept {
-  if (n == "none") return FaultKind::kNone;
-  if (n == "stuck") return FaultKind::kStuck;
-  if (n == "saturated") return FaultKind::kSaturated;
-  if (n == "silent") return FaultKind::kSilent;
-  if (n == "corrupt") return FaultKind::kCorrupt;
-  if (n == "repeat") return FaultKind::kRepeat;
-  if (n == "reorder") return FaultKind::kReorder;
-  if (n == "burst") return FaultKind::kBurst;
-  if (n == "link-down") return FaultKind::kLinkDown;
+  for (std::size_t i = 0; i < kFaultNames.size(); ++i)
+    if (n == kFaultNames[i]) return static_cast<FaultKind>(i);
   return std::nullopt;
 }
 
 const char* to_string(FaultKind k) noexcept {
-  switch (k) {
-    case FaultKind::kNone: return "none";
-    case FaultKind::kStuck: return "stuck";
-    case FaultKind::kSaturated: return "saturated";
-    case FaultKind::kSilent: return "silent";
-    case FaultKind::kCorrupt: return "corrupt";
-    case FaultKind::kRepeat: return "repeat";
-    case FaultKind::kReorder: return "reorder";
-    case FaultKind::kBurst: return "burst";
-    case FaultKind::kLinkDown: return "link-down";
+  const auto i = static_cast<std::size_t>(k);
+  return i < kFaultNames.size() ? kFaultNames[i].data() : "?";  // literals: NUL-terminated
+}
+
+bool is_sensor_fault(FaultKind k) noexcept {
+  return k == FaultKind::kStuck || k == FaultKind::kBias || k == FaultKind::kNoisy ||
+         k == FaultKind::kDead || k == FaultKind::kScale;
+}
+
+double FaultOptions::magnitude() const noexcept {
+  if (size != 0.0) return size;
+  switch (kind) {
+    case FaultKind::kBias: return 2.0;
+    case FaultKind::kNoisy: return 20.0;
+    case FaultKind::kScale: return 1.3;
+    default: return 0.0;
   }
-  return "?";
+}
+
+SensorFaultInjector::SensorFaultInjector(const FaultOptions& f, double noise_mps2,
+                                         std::uint64_t seed)
+    : f_(f),
+      // The extra noise that makes the total f times the simulation's.
+      extra_noise_(noise_mps2 * std::sqrt(std::max(0.0, f.magnitude() * f.magnitude() - 1.0))),
+      rng_(seed ^ 0x5EA5F4017ull) {}
+
+void SensorFaultInjector::apply(double t, Channels& y) {
+  if (!is_sensor_fault(f_.kind) || t < f_.start_s) return;
+  auto s = y.segment<3>(3 * f_.sensor);
+  if (f_.kind == FaultKind::kStuck) {  // from start to the end of the flight
+    if (!stuck_) stuck_ = Vec3(s);
+    s = *stuck_;
+    return;
+  }
+  if (t >= f_.end_s) return;
+  switch (f_.kind) {
+    case FaultKind::kBias: s[f_.axis] += f_.magnitude() * kStandardGravity; break;
+    case FaultKind::kNoisy: {
+      std::normal_distribution<double> n(0.0, extra_noise_);
+      for (int a = 0; a < 3; ++a) s[a] += n(rng_);
+      break;
+    }
+    case FaultKind::kDead: s.setZero(); break;
+    case FaultKind::kScale: s *= f_.magnitude(); break;
+    default: break;
+  }
 }
 
 void LogFaultInjector::apply(double t, std::vector<can::LogRecord>& frames) {
@@ -107,7 +135,7 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
                              double duration_s, double rate_hz, std::uint64_t corrupted,
                              std::uint64_t repeated, std::uint64_t reordered,
                              std::uint64_t saturated_frames, std::uint64_t silent_instants,
-                             double stale_timeout_s) {
+                             double stale_timeout_s, const std::optional<Vec3>& fault_bound) {
   Expectation e;
   e.scenario = scenario;
   e.fault = f;
@@ -125,18 +153,40 @@ Expectation make_expectation(const std::string& scenario, const FaultOptions& f,
   // Every frame the bus loses or the daemon rejects before its sequence check is a sample the
   // next frame's counter gap counts as missing: none, but for the faults below.
   e.samples_missing = 0;
+  // A sensor fault: FDIR ([fdir], on in the scenario's config) isolates the sensor within
+  // kIsolationAllowanceS, keeps the cluster fused without it, and the error stays near the
+  // floor of the remaining sensors: at most kFaultBoundFactor x the Cramer-Rao bound with the
+  // sensor's rows removed (issue #8's acceptance), whatever the cluster count.
+  const double settled = f.start_s + kIsolationAllowanceS;
+  const double fault_end = f.kind == FaultKind::kStuck ? duration_s + 1.0 : f.end_s;
   switch (f.kind) {
     case FaultKind::kNone: break;
     case FaultKind::kStuck:
-      e.accuracy.front() = {0.0, f.start_s, bounds};
-      e.notes.push_back("A stuck sensor passes every frame check: nothing is rejected and the "
-                        "cluster stays fused (the estimate after the fault start is not bounded).");
+    case FaultKind::kBias:
+    case FaultKind::kNoisy:
+    case FaultKind::kDead:
+    case FaultKind::kScale:
+      e.isolated.push_back({settled, fault_end, 0.95});
+      if (fault_bound) {
+        const Vec3 lim = kFaultBoundFactor * *fault_bound;
+        e.accuracy.push_back({settled, fault_end, {{"p", lim[0]}, {"q", lim[1]}, {"r", lim[2]}}});
+        e.notes.push_back(fmt::format(
+            "Cramer-Rao bound without the sensor, RMS over [{:.4g}, {:.4g}) s: p {:.4g}, "
+            "q {:.4g}, r {:.4g} rad/s; the limits are {} x it.",
+            settled, std::min(fault_end, duration_s), (*fault_bound)[0], (*fault_bound)[1],
+            (*fault_bound)[2], kFaultBoundFactor));
+      }
+      e.notes.push_back(fmt::format("A {} sensor passes every frame check: nothing is rejected. "
+                                    "FDIR isolates it and the cluster stays fused without it.",
+                                    to_string(f.kind)));
       break;
     case FaultKind::kSaturated:
-      e.rejected.emplace_back("saturated", saturated_frames);
-      e.fused = {{0.0, f.start_s - m, clusters, 0.9},
-                 {f.start_s + m, f.end_s - m, clusters - 1, 0.95},
-                 {f.end_s + m, duration_s + 1.0, clusters, 0.9}};
+      // The frames' status bits exclude the saturated sensor from each sample (FDIR on): the
+      // frame is not rejected and the cluster stays fused without that sensor.
+      e.isolated.push_back({f.start_s + m, f.end_s - m, 0.95});
+      e.notes.push_back(fmt::format("{} frames carry the saturation status: the sensor is left "
+                                    "out of those samples, the frames are used.",
+                                    saturated_frames));
       break;
     case FaultKind::kSilent:
       e.samples_missing = silent_instants;
@@ -218,6 +268,10 @@ std::string expectation_toml(const Expectation& e) {
     o += fmt::format("\n[[gap]]                 # at most max_share of the instants have an "
                      "estimate\nfrom_s = {}\nto_s = {}\nmax_share = {}\n",
                      num(g.from_s), num(g.to_s), num(g.max_share));
+  for (const auto& w : e.isolated)
+    o += fmt::format("\n[[isolated]]            # at least min_share of the estimates carry "
+                     "sensor-isolated (bit 11)\nfrom_s = {}\nto_s = {}\nmin_share = {}\n",
+                     num(w.from_s), num(w.to_s), num(w.min_share));
   for (const auto& a : e.accuracy) {
     o += fmt::format("\n[[accuracy]]            # RMS error limits over [from_s, to_s)\n"
                      "from_s = {}\nto_s = {}\n",
@@ -271,6 +325,12 @@ Expectation load_expectation(const std::string& path) {
       const toml::table& w = *n.as_table();
       e.fused.push_back({w["from_s"].value_or(0.0), w["to_s"].value_or(0.0),
                          w["clusters"].value_or(0), w["min_share"].value_or(0.9)});
+    }
+  if (const toml::array* a = t["isolated"].as_array())
+    for (const auto& n : *a) {
+      const toml::table& w = *n.as_table();
+      e.isolated.push_back({w["from_s"].value_or(0.0), w["to_s"].value_or(0.0),
+                            w["min_share"].value_or(0.95)});
     }
   if (const toml::array* a = t["gap"].as_array())
     for (const auto& n : *a) {

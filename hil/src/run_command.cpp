@@ -427,6 +427,20 @@ std::vector<CheckResult> check_expectation(const Expectation& e, const RunObserv
                                100.0 * share(hit, n), 100.0 * w.min_share),
                    n > 0 && share(hit, n) >= w.min_share});
   }
+  // Estimates with a sensor isolated (bit 11, sensor-isolated).
+  for (const auto& w : e.isolated) {
+    std::uint64_t n = 0, hit = 0;
+    for (std::size_t i = 0; i < o.rows.size(); ++i) {
+      if (o.rows[i].t < w.from_s || o.rows[i].t >= w.to_s) continue;
+      ++n;
+      if (i < o.flags.size() && (o.flags[i] & (1u << 11)) != 0) ++hit;
+    }
+    out.push_back({fmt::format("sensor-isolated in [{:.4g}, {:.4g}) s", w.from_s,
+                               std::min(w.to_s, e.duration_s)),
+                   fmt::format("{} of {} estimates ({:.1f} %, at least {:.1f} %)", hit, n,
+                               100.0 * share(hit, n), 100.0 * w.min_share),
+                   n > 0 && share(hit, n) >= w.min_share});
+  }
   // Gaps (link down): only over a bus.
   for (const auto& g : e.gaps) {
     std::uint64_t n = 0;
@@ -765,6 +779,7 @@ int run_run(const RunOptions& o) {
       std::ifstream cin(capture_path, std::ios::binary);
       const CaptureResult cap = read_capture(cin, capture_path.string(), {o.node_id, {}});
       obs.clusters_fused = cap.clusters_fused;
+      obs.flags = cap.flags;
       if (cap.last_health) obs.rejected_total = cap.last_health->frames_rejected;
     }
     CompareOptions co;
@@ -789,9 +804,10 @@ int run_run(const RunOptions& o) {
                         }
                         obs.rows.push_back(m);
                       });
-      // clusters_fused is per rate-state row; keep only rows inside the truth's span.
+      // clusters_fused and flags are per rate-state row; keep only rows inside the truth's span.
       if (obs.clusters_fused.size() != obs.rows.size()) {
         std::vector<int> kept;
+        std::vector<std::uint32_t> kept_flags;
         std::size_t j = 0;
         std::istringstream again(cap.rates_csv);
         std::string line;
@@ -801,11 +817,13 @@ int run_run(const RunOptions& o) {
           const double t = std::strtod(line.c_str(), nullptr);
           if (std::abs(t - obs.rows[j].t) < 1e-9) {
             kept.push_back(i < obs.clusters_fused.size() ? obs.clusters_fused[i] : 0);
+            kept_flags.push_back(i < obs.flags.size() ? obs.flags[i] : 0u);
             ++j;
           }
           ++i;
         }
         obs.clusters_fused = kept;
+        obs.flags = kept_flags;
       }
     }
     const std::vector<CheckResult> checks = check_expectation(expect, obs);

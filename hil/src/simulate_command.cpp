@@ -1,6 +1,7 @@
 #include "gyroless/hil/simulate.hpp"
 
 #include "gyroless/can/candump.hpp"
+#include "gyroless/hil/fault_bound.hpp"
 #include "gyroless/hil/output.hpp"
 #include "gyroless/sim/simulator.hpp"
 
@@ -111,25 +112,34 @@ CLI::App* add_simulate_command(CLI::App& app, SimulateOptions& o) {
                                    "Saturation range of every sensor, m/s^2, when saturation "
                                    "is on (default the ADC range, 245.17 = 25 g)")
       ->check(number_check(false));
+  std::vector<std::string> fault_names(kFaultNames.begin(), kFaultNames.end());
+  std::string fault_list;
+  for (const auto& n : fault_names) fault_list += (fault_list.empty() ? "" : ", ") + n;
   cmd->add_option_function<std::string>(
          "--fault", [&o](const std::string& v) { o.fault.kind = *parse_fault(v); },
-         "Fault scenario (docs/hil.md): none, stuck, saturated, silent, corrupt, repeat, "
-         "reorder, burst, link-down; expect.toml states the outcome gyroless-hil run checks")
-      ->check(CLI::IsMember({"none", "stuck", "saturated", "silent", "corrupt", "repeat",
-                             "reorder", "burst", "link-down"}))
+         "Fault scenario (docs/hil.md): " + fault_list +
+             "; expect.toml states the outcome gyroless-hil run checks")
+      ->check(CLI::IsMember(fault_names))
       ->type_name("KIND")
       ->default_str("none");
   cmd->add_option("--fault-cluster", o.fault.cluster, "Cluster id the fault hits")
       ->default_val(1);
   cmd->add_option("--fault-sensor", o.fault.sensor,
-                  "stuck / saturated: sensor 0..6 (F0 F1 F2 F3 V1 V2 V3)")
+                  "stuck, bias, noisy, dead, scale, saturated: sensor 0..6 (F0 F1 F2 F3 V1 V2 V3)")
       ->check(CLI::Range(0, 6))
       ->default_val(1);
+  cmd->add_option("--fault-axis", o.fault.axis, "bias: the axis, 0 x, 1 y, 2 z")
+      ->check(CLI::Range(0, 2))
+      ->default_val(1);
+  cmd->add_option("--fault-size", o.fault.size,
+                  "bias: g (default 2); noisy: noise factor (default 20); scale: factor "
+                  "(default 1.3)")
+      ->check(number_check(false));
   cmd->add_option("--fault-start", o.fault.start_s, "Fault start, s of flight time")
       ->check(number_check(true))
       ->default_val(0.1);
   cmd->add_option("--fault-end", o.fault.end_s,
-                  "Fault end, s (saturated, silent, burst, link-down)")
+                  "Fault end, s (all but stuck, which lasts to the end of the flight)")
       ->check(number_check(true))
       ->default_val(0.15);
   cmd->add_option("--fault-count", o.fault.count,
@@ -230,7 +240,10 @@ int run_simulate(const SimulateOptions& o) {
     std::vector<Channels> measured(sc.clusters.size());
     std::vector<can::LogRecord> records;
     LogFaultInjector injector(fault);
-    std::optional<Channels> stuck_value;
+    SensorFaultInjector sensor_fault(fault, sc.errors.noise_mps2, sc.seed);
+    const double fault_to = fault.kind == FaultKind::kStuck ? sc.duration_s + 1.0 : fault.end_s;
+    FaultBound bound(sc.clusters, fault_index, fault, sim::assumed_uncertainty(sc.errors),
+                     fault.start_s + kIsolationAllowanceS, fault_to);
     std::uint64_t silent_instants = 0;
     std::string truth_buf;
     std::size_t next_report = 1;
@@ -241,10 +254,9 @@ int run_simulate(const SimulateOptions& o) {
       log_buf.clear();
       records.clear();
       const bool in_window = t >= fault.start_s && t < fault.end_s;
-      if (fault.kind == FaultKind::kStuck && t >= fault.start_s) {
-        if (!stuck_value) stuck_value = measured[fault_index];
-        measured[fault_index].segment<3>(3 * fault.sensor) =
-            stuck_value->segment<3>(3 * fault.sensor);
+      if (is_sensor_fault(fault.kind)) {
+        sensor_fault.apply(t, measured[fault_index]);
+        bound.add(b);
       }
       if (fault.kind == FaultKind::kSaturated && in_window)  // far beyond the ADC's range
         measured[fault_index][3 * fault.sensor] = 4.0 * sc.errors.adc.range_mps2();
@@ -285,7 +297,8 @@ int run_simulate(const SimulateOptions& o) {
     const Expectation expect = make_expectation(
         to_string(o.scenario), fault, static_cast<int>(sc.clusters.size()), sc.duration_s,
         sc.rate_hz, injector.corrupted(), injector.repeated(), injector.reordered(),
-        encoder.saturated_frames(), silent_instants, 0.05);
+        encoder.saturated_frames(), silent_instants, 0.05,
+        is_sensor_fault(fault.kind) ? bound.rms() : std::nullopt);
     AtomicFile expect_file(dir / "expect.toml");
     expect_file.write(expectation_toml(expect));
     expect_file.commit();
@@ -305,7 +318,8 @@ int run_simulate(const SimulateOptions& o) {
                  dir.string(), secs);
     if (encoder.saturated_frames() > 0) {
       spdlog::warn("simulate: samples.log: {} of {} frames have a saturated sensor ({} counts "
-                   "clipped at the {}-bit ADC's +-{:.4g} m/s^2); the intake rejects them",
+                   "clipped at the {}-bit ADC's +-{:.4g} m/s^2); the daemon leaves those sensors "
+                   "out of their samples ([fdir] on) or rejects the frames ([fdir] off)",
                    encoder.saturated_frames(), encoder.frames(), encoder.clipped_counts(),
                    sc.errors.adc.bits, sc.errors.adc.range_mps2());
     }

@@ -112,7 +112,7 @@ TEST(CompareE2E, WritesTheReportAndJsonAndPrintsTheSummary) {
                            " --json " + d.file("summary.json");
   const Result r = hil(args + " --max-rms p=0.11,q=0", d);
   EXPECT_EQ(r.code, 0) << r.err;
-  EXPECT_NE(r.out.find("3 estimates (good 1, degraded 1, invalid 1)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("3 estimates (good 1, degraded 1, invalid 1; 0 sensor-isolated)"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("acceptance: passed (p RMS <= 0.11, q RMS <= 0)"), std::string::npos)
       << r.out;
   EXPECT_NE(r.out.find("report: " + d.file("report.md")), std::string::npos);
@@ -206,8 +206,8 @@ TEST(CompareE2E, SimulateReplayCompareWithoutErrorsIsExact) {
                            " --max-rms p=1e-6,q=1e-6,r=1e-6,pdot=1e-5,qdot=1e-5,rdot=1e-5",
                        d);
   EXPECT_EQ(r.code, 0) << r.out << r.err;
-  EXPECT_NE(r.out.find("40 estimates (good 40, degraded 0, invalid 0), 40 inside the truth's "
-                       "span, 0 outside; 0 bad input rows"),
+  EXPECT_NE(r.out.find("40 estimates (good 40, degraded 0, invalid 0; 0 sensor-isolated), 40 "
+                       "inside the truth's span, 0 outside; 0 bad input rows"),
             std::string::npos)
       << r.out;
   EXPECT_NE(r.out.find("acceptance: passed"), std::string::npos);

@@ -105,6 +105,34 @@ TEST(CompareStats, ConstantOffsetGivesRmsAndBiasEqualToIt) {
   EXPECT_EQ(compare_exit_code(r, {}), kExitOk);
 }
 
+TEST(CompareStats, CountsSensorIsolatedEstimates) {
+  // Bit 11 of flags (sensor-isolated) on the rows of [0.01, 0.02); other bits do not count.
+  const std::string truth = truth_csv(51, 0.0, 0.001, linear);
+  std::string rates =
+      "t,p,q,r,pdot,qdot,rdot,sigma_p,sigma_q,sigma_r,sigma_pdot,sigma_qdot,sigma_rdot,"
+      "clusters,quality,flags\n";
+  for (int k = 0; k < 50; ++k) {
+    const double t = 0.001 * k;
+    std::vector<double> v = linear(t);
+    for (int i = 0; i < 6; ++i) v.push_back(1.0);
+    const double flags = (k >= 10 && k < 20) ? 2048.0 + 1024.0 : (k == 30 ? 1024.0 : 0.0);
+    v.insert(v.end(), {1.0, flags != 0.0 ? 1.0 : 0.0, flags});
+    rates += row(t, v);
+  }
+  const Outcome run = compare_text(truth, rates);
+  ASSERT_TRUE(run.errors.empty()) << run.errors.front();
+  const CompareResult& r = run.result;
+  EXPECT_TRUE(r.has_flags);
+  EXPECT_EQ(r.sensor_isolated.count, 10u);
+  EXPECT_DOUBLE_EQ(r.sensor_isolated.t_first, 0.010);
+  EXPECT_DOUBLE_EQ(r.sensor_isolated.t_last, 0.019);
+  EXPECT_EQ(r.axes[0].count, 50u);  // isolated estimates stay in the statistics
+  EXPECT_NE(format_report(r, {}, {}).find("**10 estimates (20 %) carry `sensor-isolated`**"),
+            std::string::npos)
+      << format_report(r, {}, {});
+  EXPECT_NE(format_json(r, {}, {}).find("\"sensor_isolated\": {\"count\": 10"), std::string::npos);
+}
+
 TEST(CompareStats, InterpolationIsExactForLinearTruth) {
   // Coarse truth every 10 ms; estimates every 0.7 ms hold the exact linear values.
   const std::string truth = truth_csv(11, -0.05, 0.01, linear);

@@ -10,15 +10,36 @@ set -euo pipefail
 mode=$1 hil=$2 daemon=$3 work=$4
 here=$(cd "$(dirname "$0")" && pwd)
 repo=$(cd "$here/../.." && pwd)
-scenarios=(none stuck saturated silent corrupt repeat reorder burst link-down)
+# Bus and frame faults with 2 clusters; sensor faults (FDIR isolates the sensor) with 2 and
+# with 1 cluster ("-1c"), each on the sensor of the acceptance cases (docs/estimators.md):
+# V1 stuck, F2 biased 2 g on y, V3 20x noisier, F0 dead, F1 1.3x too sensitive; like those,
+# with white noise (50 mg) and the ADC's quantisation as the only other errors, so that the
+# expected accuracy is the Cramer-Rao bound without the sensor (expect.toml's notes).
+scenarios=(none stuck saturated silent corrupt repeat reorder burst link-down bias noisy dead scale
+           stuck-1c bias-1c noisy-1c dead-1c scale-1c)
 rm -rf "$work" && mkdir -p "$work" && cd "$work"
 for f in "${scenarios[@]}"; do
+  kind=${f%-1c}
+  clusters=2
   window=()
+  errors=paper
+  [ "$kind" != "$f" ] && clusters=1
   # link-down: 20 ms, so that the counter advance stays within max_counter_gap (100), in a
   # 0.5 s flight, so that 0.38 s follow the interface coming back.
   [ "$f" = link-down ] && window=(--fault-start 0.1 --fault-end 0.12 --duration 0.5)
-  "$hil" -q simulate --scenario rocket --clusters 2 --adc-bits 16 --sensitivity-v-per-g 0.0125 \
-      --fault "$f" "${window[@]}" --out "sim-$f"
+  # Sensor faults from 0.05 s to the end of the flight.
+  case "$kind" in
+    stuck|bias|noisy|dead|scale) errors=noise,quantization ;;
+  esac
+  case "$kind" in
+    stuck) window=(--fault-start 0.05 --fault-sensor 4) ;;
+    bias)  window=(--fault-start 0.05 --fault-end 0.25 --fault-sensor 2 --fault-axis 1) ;;
+    noisy) window=(--fault-start 0.05 --fault-end 0.25 --fault-sensor 6) ;;
+    dead)  window=(--fault-start 0.05 --fault-end 0.25 --fault-sensor 0) ;;
+    scale) window=(--fault-start 0.05 --fault-end 0.25 --fault-sensor 1) ;;
+  esac
+  "$hil" -q simulate --scenario rocket --clusters "$clusters" --adc-bits 16 \
+      --sensitivity-v-per-g 0.0125 --errors "$errors" --fault "$kind" "${window[@]}" --out "sim-$f"
 done
 script=$work/all.sh
 {

@@ -42,6 +42,9 @@ std::span<const can::HealthEntry> HealthTracker::update(
     can::HealthEntry& entry = entries_[i];
     const can::ClusterIntakeCounters* cc = i < intake.size() ? &intake[i] : nullptr;
     entry.problem_mask = cc != nullptr ? static_cast<std::uint8_t>(cc->problem_mask & 0x7F) : 0;
+    // ... and the sensors FDIR keeps out of its estimates (or the status bits excluded).
+    const std::uint8_t isolated = i < pipeline.cluster_count() ? pipeline.isolated_sensors(i) : 0;
+    entry.problem_mask = static_cast<std::uint8_t>(entry.problem_mask | isolated);
     if (cc != nullptr && cc->last_reject != can::Reject::kNone) {
       const bool sensor = cc->last_reject == can::Reject::kSaturated ||
                           cc->last_reject == can::Reject::kSensorFault;
@@ -52,6 +55,8 @@ std::span<const can::HealthEntry> HealthTracker::update(
       entry.state = can::ClusterState::kStale;
     } else if (i < pipeline.cluster_count() && (pipeline.rejected(i) || !pipeline.present(i))) {
       entry.state = can::ClusterState::kExcluded;
+    } else if (isolated != 0) {
+      entry.state = can::ClusterState::kSensorFault;  // contributing, without those sensors
     } else {
       entry.state = can::ClusterState::kOk;
     }

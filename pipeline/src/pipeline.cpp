@@ -1,6 +1,8 @@
 #include "gyroless/pipeline/pipeline.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 
 namespace gyroless {
@@ -60,6 +62,7 @@ Pipeline::Pipeline(const Config& config)
   fuse_rejected_ = std::make_unique<bool[]>(n);
   last_present_ = std::make_unique<bool[]>(n);
   last_rejected_ = std::make_unique<bool[]>(n);
+  events_.resize(std::max<std::size_t>(64, 8 * n));
 }
 
 Pipeline::~Pipeline() = default;
@@ -74,16 +77,18 @@ bool Pipeline::in_pending(double t) const noexcept {
 
 Pipeline::PushResult Pipeline::push(std::uint16_t cluster_id, double t,
                                     const Channels& y) noexcept {
-  return push_impl(cluster_id, t, y, nullptr);
+  return push_impl(cluster_id, t, y, nullptr, 0);
 }
 
 Pipeline::PushResult Pipeline::push(std::uint16_t cluster_id, double t, const Channels& y,
-                                    const Vec3& phase_rad) noexcept {
-  return push_impl(cluster_id, t, y, &phase_rad);
+                                    const Vec3& phase_rad,
+                                    std::uint32_t excluded_channels) noexcept {
+  return push_impl(cluster_id, t, y, &phase_rad, excluded_channels);
 }
 
 Pipeline::PushResult Pipeline::push_impl(std::uint16_t cluster_id, double t, const Channels& y,
-                                         const Vec3* phase_rad) noexcept {
+                                         const Vec3* phase_rad,
+                                         std::uint32_t excluded_channels) noexcept {
   PushResult result;
   const std::int32_t idx = index_of_[cluster_id];
   if (idx < 0) {
@@ -121,6 +126,7 @@ Pipeline::PushResult Pipeline::push_impl(std::uint16_t cluster_id, double t, con
   s.sample.y = y;
   if (s.correction) s.correction->apply(s.sample.y);
   s.sample.phase_rad = phase_rad != nullptr ? *phase_rad : s.geometry.phase_at(t);
+  s.sample.excluded_channels = excluded_channels;
   ++counters_.samples;
   ++cluster_counters_[static_cast<std::size_t>(idx)].samples;
   return result;
@@ -131,8 +137,18 @@ const Estimate* Pipeline::flush() noexcept {
   return complete();
 }
 
+std::uint8_t Pipeline::isolated_sensors(std::size_t i) const noexcept {
+  const std::uint32_t channels = clusters_[i].estimator->isolated_channels() |
+                                 (last_present_[i] ? body_[i].excluded_channels : 0u);
+  std::uint8_t mask = 0;
+  for (int k = 0; k < kSensors; ++k)
+    if ((channels >> (3 * k)) & 7u) mask = static_cast<std::uint8_t>(mask | (1u << k));
+  return mask;
+}
+
 const Estimate* Pipeline::complete() noexcept {
   std::size_t m = 0;
+  n_events_ = 0;
   double tag_offset = 0.0;  // sum over usable estimates of (estimate time - sample time)
   std::size_t tagged = 0;
   for (std::size_t i = 0; i < clusters_.size(); ++i) {
@@ -150,6 +166,9 @@ const Estimate* Pipeline::complete() noexcept {
       hint = &hint_cluster;
     }
     const Estimate e = s.estimator->update(s.sample, hint);
+    for (const FdirEvent& ev : s.estimator->events()) {
+      if (n_events_ < events_.size()) events_[n_events_++] = ClusterFdirEvent{s.id, ev};
+    }
     if (!e.usable()) {
       ++cluster_counters_[i].invalid;
     } else {
@@ -197,6 +216,51 @@ void Pipeline::reset() noexcept {
   pending_ = false;
   have_last_ = false;
   have_hint_ = false;
+}
+
+std::string describe_fdir_event(std::uint16_t cluster, const FdirEvent& e, bool* warning) {
+  static constexpr const char* kNames[kSensors] = {"F0", "F1", "F2", "F3", "V1", "V2", "V3"};
+  std::string who = std::string("cluster ") + std::to_string(cluster) + ": " +
+                    kNames[e.sensor < kSensors ? e.sensor : 0];
+  if (e.axes != 7u) {
+    for (int a = 0; a < 3; ++a)
+      if (e.axes & (1u << a)) who += std::string(".") + "xyz"[a];
+  }
+  char at[64];
+  std::snprintf(at, sizeof at, " at t = %.6f s", e.t);
+  char stat[64];
+  std::snprintf(stat, sizeof stat, " (outlier statistic %.4g)", e.statistic);
+  bool warn = true;
+  std::string text;
+  switch (e.kind) {
+    case FdirEvent::Kind::kIsolated:
+      text = who + " isolated" + at + stat +
+             ": left out of its estimates until it agrees with the others again";
+      break;
+    case FdirEvent::Kind::kStuck:
+      text = who + " stuck" + at +
+             " (its outputs stopped changing where the fit says they change): left out of its "
+             "estimates until it moves and agrees again";
+      break;
+    case FdirEvent::Kind::kLatched:
+      text = who + " latched out" + at + (e.statistic > 0.0 ? std::string(stat) : std::string()) +
+             " after repeated failures: left out of its estimates until the daemon restarts";
+      break;
+    case FdirEvent::Kind::kReadmitted:
+      text = who + " readmitted" + at + " (consistent with the others again)";
+      warn = false;
+      break;
+    case FdirEvent::Kind::kStatusExcluded:
+      text = who + " excluded by the frames' status bits (saturated or self-test fault) from" +
+             std::string(at).substr(3);
+      break;
+    case FdirEvent::Kind::kStatusCleared:
+      text = who + " no longer excluded by the frames' status bits" + at;
+      warn = false;
+      break;
+  }
+  if (warning != nullptr) *warning = warn;
+  return text;
 }
 
 }  // namespace gyroless

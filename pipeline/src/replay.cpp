@@ -163,6 +163,13 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
   bool have_t = false;
 
   const auto emit = [&](const Estimate* e) {
+    if (e != nullptr && options.on_event) {
+      for (const auto& ev : pipeline.fdir_events()) {
+        bool warning = false;
+        const std::string text = describe_fdir_event(ev.cluster, ev.event, &warning);
+        options.on_event(text, warning);
+      }
+    }
     // A window estimator still filling its window has no estimate and no time it belongs to
     // yet (Merhav tags its estimates half a window back): such instants get no row, so that
     // RATES.csv time never goes backwards. They are counted.
@@ -185,8 +192,8 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
   // One good sample into the pipeline; `where` is "file:line" for messages.
   // `phase`: the frame's (candump), or the configuration's at the row's exact time (CSV).
   const auto push = [&](std::uint16_t cluster, double t, const Channels& y, const Vec3& phase,
-                        std::uint64_t line, const auto& where) {
-    const auto pushed = pipeline.push(cluster, t, y, phase);
+                        std::uint32_t excluded, std::uint64_t line, const auto& where) {
+    const auto pushed = pipeline.push(cluster, t, y, phase, excluded);
     switch (pushed.status) {
       case PushStatus::kAccepted: {
         ++result.rows;
@@ -255,7 +262,8 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
                     ": rejected frame: " + can::reject_name(r.reject) + " (" +
                     can::to_string(r.reject) + ")");
       } else if (r.disposition == can::Disposition::kSample) {
-        push(sample.cluster_id, sample.t, sample.y, sample.phase_rad, reader.line(), where);
+        push(sample.cluster_id, sample.t, sample.y, sample.phase_rad, sample.excluded_channels,
+             reader.line(), where);
       }
       if (writer->file().failed()) break;
     }
@@ -292,7 +300,7 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
         run.bad_row(where() + ": column cluster: unknown cluster id " + std::to_string(row.cluster));
         continue;
       }
-      push(row.cluster, row.t, row.y, c->geometry.phase_at(row.time), row.line, where);
+      push(row.cluster, row.t, row.y, c->geometry.phase_at(row.time), 0, row.line, where);
       if (writer->file().failed()) break;
     }
     result.lines = reader.line();

@@ -1,6 +1,7 @@
 // Pipeline: sample-instant assembly, estimation + fusion of two clusters, missing clusters,
 // dropped samples, counters, the hint, and no allocation per sample.
 #include "gyroless/pipeline/pipeline.hpp"
+#include "gyroless/pipeline/health.hpp"
 
 #include "test_support.hpp"
 
@@ -259,6 +260,58 @@ TEST(Pipeline, PushWithAMeasuredPhaseUsesItInsteadOfTheConfiguredOne) {
   const Estimate e2 = *p2.flush();
   EXPECT_EQ(e1.w, e2.w);
   EXPECT_EQ(e1.alpha, e2.alpha);
+}
+
+TEST(Pipeline, AFaultySensorIsIsolatedReportedAndTheClusterKeepsContributing) {
+  // [fdir] on (the configuration's default): cluster 1's F2 reads 2 g too much on y from
+  // instant 10. Its estimates go on without F2, flagged sensor-isolated; the event is reported
+  // once; the health entry shows F2 in the problem mask and the state sensor fault.
+  const Config cfg = config_for("gls", "mean");
+  ASSERT_TRUE(cfg.estimator.fdir.enabled);
+  Pipeline p(cfg);
+  HealthTracker health(cfg);
+  const Motion m;
+  std::size_t isolated_events = 0, flagged = 0, both = 0, emitted = 0;
+  const auto take = [&](const Estimate* e) {
+    if (e == nullptr) return;  // the events are those of the instant just completed
+    for (const auto& ev : p.fdir_events()) {
+      EXPECT_EQ(ev.cluster, 1);
+      EXPECT_EQ(ev.event.sensor, 2);
+      if (ev.event.kind == FdirEvent::Kind::kIsolated) ++isolated_events;
+    }
+    ++emitted;
+    flagged += (e->flags & kFlagSensorIsolated) != 0;
+    both += e->clusters == 2;
+    if (e->t >= sample_time(20)) {
+      EXPECT_NE(e->flags & kFlagSensorIsolated, 0u) << e->t;
+      EXPECT_LT((e->w - m.w).cwiseAbs().maxCoeff(), 1e-6) << e->w.transpose();
+    }
+    if (e->t < sample_time(10)) {
+      EXPECT_EQ(e->flags & kFlagSensorIsolated, 0u) << e->t;
+    }
+  };
+  for (int k = 0; k < 60; ++k) {
+    const double t = sample_time(k);
+    Channels y1 = exact_sample(cfg.clusters[0], t, m);
+    if (k >= 10) y1[3 * 2 + 1] += 2.0 * 9.80665;
+    take(p.push(1, t, y1).emitted);
+    take(p.push(2, t, exact_sample(cfg.clusters[1], t, m)).emitted);
+    health.good_sample(0, t);
+    health.good_sample(1, t);
+  }
+  take(p.flush());
+  EXPECT_EQ(emitted, 60u);
+  EXPECT_EQ(both, 60u);  // the cluster is never dropped
+  EXPECT_GE(flagged, 40u);
+  EXPECT_EQ(isolated_events, 1u);
+  EXPECT_EQ(p.isolated_sensors(0), 1u << 2);
+  EXPECT_EQ(p.isolated_sensors(1), 0u);
+  const auto entries = health.update(sample_time(60), p, {});
+  ASSERT_EQ(entries.size(), 2u);
+  EXPECT_EQ(entries[0].state, can::ClusterState::kSensorFault);
+  EXPECT_EQ(entries[0].problem_mask, 1u << 2);
+  EXPECT_EQ(entries[1].state, can::ClusterState::kOk);
+  EXPECT_EQ(entries[1].problem_mask, 0u);
 }
 
 TEST(Pipeline, RejectsAConfigWithoutClusters) {

@@ -65,6 +65,11 @@ struct IntakeOptions {
   bool require_drive_lock{true};       // reject frames whose drive is not phase locked
   bool reject_saturated{true};         // reject frames with a saturated sensor
   bool reject_sensor_fault{true};      // reject frames with a self-test fault
+  /// With sensor fault isolation ([fdir]): a saturated or faulted sensor (as the two options
+  /// above select) excludes that sensor, or the axis at the ADC rail, from the sample
+  /// (Sample::excluded_channels) instead of rejecting the frame; the frame is rejected only
+  /// when every sensor is excluded.
+  bool exclude_flagged_sensors{false};
 };
 
 /// A sample that passed every check, in the estimator's units.
@@ -79,9 +84,12 @@ struct Sample {
   std::uint16_t status{0};
   std::uint32_t missing_before{0};  // samples of this cluster lost just before this one
   std::array<std::int16_t, kSampleChannels> counts{};
+  /// IntakeOptions::exclude_flagged_sensors: the channels to leave out (bit 3 * sensor + axis):
+  /// a whole sensor for a status bit, one axis for a count at the rail. 0 otherwise.
+  std::uint32_t excluded_channels{0};
 
   /// What the estimator takes.
-  ClusterSample cluster_sample() const { return ClusterSample{t, y, phase_rad}; }
+  ClusterSample cluster_sample() const { return ClusterSample{t, y, phase_rad, excluded_channels}; }
 };
 
 enum class Disposition : std::uint8_t {

@@ -86,6 +86,8 @@ class EngineObserver {
   virtual void cluster_stale(std::size_t /*index*/, std::uint16_t /*id*/, bool /*stale*/) noexcept {}
   virtual void rejected(std::uint16_t /*cluster*/, can::Reject /*why*/) noexcept {}
   virtual void state_changed(can::DaemonState /*state*/) noexcept {}
+  /// A sensor fault state change (FDIR), once per change.
+  virtual void fdir_event(const Pipeline::ClusterFdirEvent& /*event*/) noexcept {}
 };
 
 class Engine {

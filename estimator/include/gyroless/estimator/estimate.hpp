@@ -22,6 +22,8 @@ enum EstimateFlag : std::uint32_t {
   kFlagDegraded = 1u << 8,        // fused from fewer clusters than configured
   kFlagOutlierRejected = 1u << 9, // fusion rejected at least one cluster
   kFlagPoorFit = 1u << 10,        // chi^2 of the fit far above its degrees of freedom
+  kFlagSensorIsolated = 1u << 11, // a sensor (triad or axis) of a contributing cluster was
+                                  // excluded from this estimate (FDIR, the frame's status bits)
 };
 
 enum class Quality : std::uint8_t {
@@ -41,6 +43,10 @@ struct Estimate {
   int dof{0};                       // its degrees of freedom
   int iterations{0};                // Gauss-Newton iterations (ML/GLS)
   int clusters{1};                  // clusters that contributed (fusion)
+  /// Cluster estimates: the channels left out of this estimate, bit 3 * sensor + axis (FDIR,
+  /// status bits). Fused estimates: 0 (the clusters' own say which; kFlagSensorIsolated says
+  /// that some were).
+  std::uint32_t excluded_channels{0};
 
   bool usable() const noexcept { return quality != Quality::kInvalid; }
   Vec3 w_sigma() const noexcept { return cov.diagonal().head<3>().cwiseSqrt(); }

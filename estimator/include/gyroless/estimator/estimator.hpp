@@ -10,6 +10,7 @@
 #include <array>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string_view>
 
 namespace gyroless {
@@ -39,7 +40,54 @@ struct ClusterSample {
   double t{0.0};                 // sample time (s)
   Channels y{Channels::Zero()};  // 21 outputs, m/s^2, cluster frame
   Vec3 phase_rad{Vec3::Zero()};  // vibration drive phase theta_j at the sampling instant
+  /// Channels the sample itself says are unusable (bit 3 * sensor + axis): a saturated or
+  /// self-test-faulted sensor in the frame's status, a count at the ADC rail. The estimator
+  /// leaves them out where it can (docs/estimators.md, "Sensor faults").
+  std::uint32_t excluded_channels{0};
 };
+
+/// Sensor-level fault detection, isolation and recovery inside a cluster (docs/estimators.md,
+/// "Sensor faults"; the [fdir] table). Off in a default-constructed EstimatorOptions; the
+/// configuration turns it on by default.
+struct FdirOptions {
+  bool enabled{false};
+  /// Probability that the outlier test of one healthy sensor fires on one sample: the level
+  /// of the per-sensor tests (chi^2 with 3 degrees of freedom for a sensor, 1 for an axis).
+  /// 0: no outlier tests (the frames' status bits and stuck outputs only).
+  double false_alarm{1e-7};
+  /// A sensor that fails (is the sample's best-explaining faulty sensor) in `isolate_failures`
+  /// of the last `isolate_window` samples is isolated: kept out of every sample until it is
+  /// readmitted. A single failure excludes it from that sample only.
+  int isolate_failures{3};
+  int isolate_window{8};
+  /// An isolated sensor whose output agrees with the fit of the others (its prediction test,
+  /// chi^2 with 3 degrees of freedom, below its 1e-3 point) for this many consecutive samples
+  /// is readmitted.
+  int readmit_samples{200};
+  /// After this many isolations a sensor stays out for good (latched); 0 = never latched.
+  int latch_after{3};
+  /// A sensor whose three outputs repeat exactly for this many consecutive samples while the
+  /// fitted model says they should change by more than 6 noise sigmas is stuck: isolated.
+  int stuck_samples{8};
+};
+
+/// A change of a sensor's state, for the log (ClusterEstimator::events()).
+struct FdirEvent {
+  enum class Kind : std::uint8_t {
+    kIsolated,       // failed the outlier test repeatedly (or at once when gross): kept out
+    kStuck,          // its outputs stopped changing where the model says they change: kept out
+    kReadmitted,     // consistent again for readmit_samples: used again
+    kLatched,        // isolated latch_after times: kept out for good
+    kStatusExcluded, // the frames' status bits exclude it (saturated / self-test fault)
+    kStatusCleared,  // ... no longer
+  };
+  Kind kind{Kind::kIsolated};
+  std::uint8_t sensor{0};     // 0..6 (F0 F1 F2 F3 V1 V2 V3)
+  std::uint8_t axes{7};       // bit a: axis a (7: the whole sensor)
+  double t{0.0};              // sample time (s)
+  double statistic{0.0};      // the test statistic that decided (chi^2), 0 where none
+};
+const char* to_string(FdirEvent::Kind k) noexcept;
 
 struct EstimatorOptions {
   SensorUncertainty sensor;            // what the weights and covariances assume
@@ -61,6 +109,7 @@ struct EstimatorOptions {
   int merhav_window{0};
   /// chi^2/dof above which an ML/GLS fit is flagged kFlagPoorFit.
   double poor_fit_ratio{25.0};
+  FdirOptions fdir;
 };
 
 /// A per-cluster estimator. Stateless methods ignore history; Merhav keeps its window.
@@ -72,6 +121,11 @@ class ClusterEstimator {
   virtual Estimate update(const ClusterSample& sample, const Vec3* hint) noexcept = 0;
   virtual void reset() noexcept = 0;
   virtual Method method() const noexcept = 0;
+  /// The fault-state changes of the last update() (FDIR), oldest first; valid until the next
+  /// update() or reset(). Empty without FDIR.
+  virtual std::span<const FdirEvent> events() const noexcept { return {}; }
+  /// Channels currently kept out by FDIR (isolated, stuck, latched), bit 3 * sensor + axis.
+  virtual std::uint32_t isolated_channels() const noexcept { return 0; }
 };
 
 std::unique_ptr<ClusterEstimator> make_estimator(Method method, const ClusterGeometry& geometry,
@@ -87,8 +141,11 @@ Estimate estimate_ml(const ClusterGeometry& g, const ClusterSample& s, const Est
                      bool error_aware, const Vec3* hint) noexcept;
 
 /// Cramer-Rao bound of (w, alpha) for one sample at the true state, f0 marginalised
-/// (equations.md s. 12). With error_aware, the effective-covariance bound.
+/// (equations.md s. 12). With error_aware, the effective-covariance bound. excluded_channels
+/// (bit 3 * sensor + axis) leaves channels out: the bound of an estimator that cannot use
+/// them (a sensor isolated by FDIR). Non-finite where the rest does not determine the state.
 Mat6 cramer_rao_bound(const ClusterGeometry& g, const Vec3& phase, const Vec3& f0, const Vec3& w,
-                      const Vec3& alpha, const SensorUncertainty& u, bool error_aware) noexcept;
+                      const Vec3& alpha, const SensorUncertainty& u, bool error_aware,
+                      std::uint32_t excluded_channels = 0) noexcept;
 
 }  // namespace gyroless

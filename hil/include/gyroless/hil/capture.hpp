@@ -39,6 +39,7 @@ struct CaptureResult {
   std::uint64_t counter_gaps{0};   // rate-state frames lost, by their counter
   std::optional<can::Health> last_health;
   std::vector<int> clusters_fused;  // per rate-state row of rates_csv
+  std::vector<std::uint32_t> flags; // ... and its quality flags
   double first_log_s{0.0};         // candump timestamps of the first and last output frame
   double last_log_s{0.0};
   bool read_error{false};

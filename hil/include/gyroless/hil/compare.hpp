@@ -99,6 +99,10 @@ struct CompareResult {
   // Good RATES.csv rows by quality. Without a quality column a row is good unless one of its
   // six values is nan, in which case it is invalid.
   std::array<std::uint64_t, 3> quality{};  // good, degraded, invalid
+  bool has_flags{false};                   // RATES.csv has a flags column
+  /// Rows whose flags carry sensor-isolated (bit 11: FDIR left a sensor of a contributing
+  /// cluster out), any quality, and the first and last t of such a row.
+  OutOfSpan sensor_isolated;
   std::uint64_t matched{0};                // rows inside the truth's span, any quality
   OutOfSpan before;                        // estimates before the truth's first t
   OutOfSpan after;                         // estimates after its last t

@@ -45,6 +45,7 @@ struct CheckResult {
 struct RunObservation {
   std::vector<MatchedRow> rows;          // estimates (all qualities) with the truth
   std::vector<int> clusters_fused;       // per row
+  std::vector<std::uint32_t> flags;      // per row (sensor-isolated is bit 11)
   std::vector<std::pair<std::string, std::uint64_t>> rejected_by_kind;  // from the daemon log
   bool have_rejected_by_kind{false};
   std::optional<std::uint64_t> rejected_total;  // the last health frame's

@@ -30,6 +30,7 @@
 #include <memory>
 #include <optional>
 #include <span>
+#include <string>
 #include <vector>
 
 namespace gyroless {
@@ -94,9 +95,11 @@ class Pipeline {
   /// the configuration, geometry.phase_at(t) (SAMPLES.csv replay).
   PushResult push(std::uint16_t cluster_id, double t, const Channels& y) noexcept;
   /// The same with the drive phase measured at the sampling instant (rad, V1 V2 V3), as a
-  /// CAN sample frame carries it (can::Sample::phase_rad). The configured phase is not used.
-  PushResult push(std::uint16_t cluster_id, double t, const Channels& y,
-                  const Vec3& phase_rad) noexcept;
+  /// CAN sample frame carries it (can::Sample::phase_rad), or as the replay computes it from
+  /// an exact time; the configured phase is not used. excluded_channels: the channels the
+  /// frame's status bits leave out (can::Sample::excluded_channels).
+  PushResult push(std::uint16_t cluster_id, double t, const Channels& y, const Vec3& phase_rad,
+                  std::uint32_t excluded_channels = 0) noexcept;
   /// Completes the pending instant, if any (end of input). nullptr when there was none.
   const Estimate* flush() noexcept;
   /// Forgets the pending instant, the estimators' history and the hint (counters are kept).
@@ -121,6 +124,19 @@ class Pipeline {
   bool present(std::size_t i) const noexcept { return last_present_[i]; }
   bool rejected(std::size_t i) const noexcept { return last_rejected_[i]; }
 
+  /// Sensors of cluster i (bit k: sensor k, F0..V3) kept out of its estimates now: isolated
+  /// by FDIR, or excluded by the last instant's status bits.
+  std::uint8_t isolated_sensors(std::size_t i) const noexcept;
+  /// A sensor fault state change of one cluster (the estimators' FdirEvent).
+  struct ClusterFdirEvent {
+    std::uint16_t cluster{0};
+    FdirEvent event;
+  };
+  /// The fault state changes of the last completed instant (valid until the next one).
+  std::span<const ClusterFdirEvent> fdir_events() const noexcept {
+    return {events_.data(), n_events_};
+  }
+
   const PipelineCounters& counters() const noexcept { return counters_; }
   std::span<const ClusterCounters> cluster_counters() const noexcept { return cluster_counters_; }
 
@@ -137,7 +153,7 @@ class Pipeline {
   };
   const Estimate* complete() noexcept;
   PushResult push_impl(std::uint16_t cluster_id, double t, const Channels& y,
-                       const Vec3* phase_rad) noexcept;
+                       const Vec3* phase_rad, std::uint32_t excluded_channels) noexcept;
 
   std::vector<ClusterSlot> clusters_;
   std::vector<std::int32_t> index_of_;  // 65536 entries: cluster id -> index or -1
@@ -162,6 +178,14 @@ class Pipeline {
 
   PipelineCounters counters_;
   std::vector<ClusterCounters> cluster_counters_;
+  std::vector<ClusterFdirEvent> events_;  // sized at construction
+  std::size_t n_events_{0};
 };
+
+/// One line for the log about a sensor fault state change, e.g. "cluster 1: V1 isolated at
+/// t = 0.050500 s (outlier statistic 15064): left out of its estimates until it agrees with
+/// the others again". `warning`: whether it deserves a warning (isolated, stuck, latched, status
+/// exclusion) rather than information (readmitted, status cleared).
+std::string describe_fdir_event(std::uint16_t cluster, const FdirEvent& e, bool* warning = nullptr);
 
 }  // namespace gyroless

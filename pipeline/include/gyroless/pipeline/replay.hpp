@@ -42,6 +42,9 @@ struct ReplayOptions {
   std::size_t max_error_messages{100};
   /// Called for each reported bad row with "file:line: reason", as it is found.
   std::function<void(const std::string&)> on_error;
+  /// Called for each sensor fault state change (describe_fdir_event's text, and whether it is
+  /// a warning), once per change, in sample-time order.
+  std::function<void(const std::string&, bool warning)> on_event;
 };
 
 struct ReplayResult {
