@@ -150,6 +150,10 @@ void Engine::assemble(const can::Sample& s, double now) noexcept {
     pending_counter_ = s.counter;
     deadline_ = now + config_.can.deadline_s;
   }
+  // A set that is complete because a cluster went stale says so now, not at the next tick: a
+  // daemon busy with a backlog may not tick for a while, and the stale cluster's return must
+  // then be reported too.
+  update_stale(now);
   if (complete(now)) {
     const std::int64_t t0 = monotonic_ns();
     const Estimate* e = pipeline_.flush();

@@ -196,6 +196,31 @@ TEST(Engine, AStaleClusterIsNotWaitedForAndComesBack) {
   EXPECT_EQ(f.counters.missing, static_cast<std::uint64_t>(k - 5));  // cluster 2's counter gap
 }
 
+TEST(Engine, AClusterTreatedAsStaleIsReportedStaleEvenWithoutATick) {
+  // A daemon working through a backlog may not tick for longer than the stale timeout. The
+  // sets it completes without a silent cluster must still report that cluster stale, and its
+  // return (seen in a HIL run under load: sets completed, no "stale", no "samples again").
+  Fixture f("[can]\nstale_timeout_s = 0.01\ndeadline_s = 2.0\nhealth_period_s = 1000\n");
+  int k = 0;
+  for (; k < 5; ++k) {
+    f.frame(0, k);
+    f.frame(1, k);
+    f.now += 0.001;
+  }
+  for (int i = 0; i < 20; ++i) {  // cluster 2 silent for 20 ms: no tick at all
+    f.frame(0, k++);
+    f.now += 0.001;
+  }
+  EXPECT_TRUE(f.engine->stale(1));
+  ASSERT_EQ(f.observer.events.size(), 1u);
+  EXPECT_EQ(f.observer.events[0].id, 2);
+  EXPECT_TRUE(f.observer.events[0].stale);
+  EXPECT_GE(f.counters.sets_complete, 5u + 8u);  // complete from cluster 1 alone once stale
+  f.frame(1, k);  // back
+  ASSERT_EQ(f.observer.events.size(), 2u);
+  EXPECT_FALSE(f.observer.events[1].stale);
+}
+
 TEST(Engine, ANeverSeenClusterIsWaitedForOnlyDuringTheFirstStaleTimeout) {
   Fixture f("[can]\nstale_timeout_s = 0.01\ndeadline_s = 0.004\n");
   f.frame(0, 0);

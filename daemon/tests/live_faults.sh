@@ -4,17 +4,19 @@
 #            sockets without a restart and estimates the rest of the flight accurately
 #   silent   cluster 2 stops sending for 400 instants (0.8 s as played): estimates continue
 #            from cluster 1, flagged degraded; cluster 2 is marked stale (after a stale timeout
-#            of 0.3 s, ten times the guest's stalls, so only the silence can make it stale),
-#            every lost sample is counted, and it is used again when it returns
+#            of 0.15 s), every lost sample is counted, and it is used again when it returns
 # Usage: live_faults.sh GYROLESS_HIL GYROLESSD CAPTURE_CHECK WORK_DIR
 source "$(dirname "$0")/live_common.sh"
 
 simulate sim 0.25
 with_can sim/config.toml normal.toml "${relaxed[@]}"
-# The silence is the test: a stale timeout well inside it (0.3 s of the 0.8 s) and far above
-# any stall of the guest; the deadline above the stale timeout, so a silent instant is fused
-# when the next instant supersedes it or when cluster 2 is stale, never by a clock race.
-with_can sim/config.toml silent.toml "stale_timeout_s = 0.3" "deadline_s = 2.0"
+# The silence is the test: a stale timeout well inside it (0.15 s of the 0.8 s). A stall of
+# the whole guest cannot make a cluster stale (a stall longer than the timeout restarts the
+# traffic: every cluster is waited for again), so only a stall that starts in the first
+# 0.15 s of the silence and lasts past its end (0.65 s) could hide it. The deadline is above
+# the stale timeout, so a silent instant is fused when the next instant supersedes it or when
+# cluster 2 is stale, never by a clock race.
+with_can sim/config.toml silent.toml "stale_timeout_s = 0.15" "deadline_s = 2.0"
 stretch sim/samples.log all.log 4
 head -n 200 all.log > first.log    # instants 0..99
 sed -n '201,400p' all.log > second.log  # instants 100..199
