@@ -171,6 +171,13 @@ Recording read_recording_text(const std::string& text, const std::string& name,
   std::set<std::uint16_t> others;
   std::uint64_t bad_line_reported = 0;
   std::uint64_t first_rejected_line = 0;
+  // Rejected frames whose own time stamp cannot be trusted (a bad CRC, a torn frame): placed
+  // in their segment by their candump line time once the line-to-sensor clock offset is known.
+  struct Undecoded {
+    std::uint64_t line_us;
+    std::uint64_t line;
+  };
+  std::vector<Undecoded> undecoded;
   can::Sample sample;
   while (true) {
     const auto st = reader.next(record, error);
@@ -231,6 +238,8 @@ Recording read_recording_text(const std::string& text, const std::string& name,
                 sr.saturated_sensors | intake.cluster_counters()[0].problem_mask);
           }
         }
+      } else {
+        undecoded.push_back({record.timestamp_us, reader.line()});
       }
     }
   }
@@ -262,6 +271,15 @@ Recording read_recording_text(const std::string& text, const std::string& name,
                      clock_offsets.begin() + static_cast<std::ptrdiff_t>(clock_offsets.size() / 2),
                      clock_offsets.end());
     offset_us = clock_offsets[clock_offsets.size() / 2];
+  }
+  for (const Undecoded& u : undecoded) {
+    const double t = static_cast<double>(static_cast<std::int64_t>(u.line_us) - offset_us) * 1e-6;
+    if (const auto seg = segment_at(t)) {
+      SegmentReport& sr = rep.segments[*seg];
+      ++sr.rejected;
+      if (sr.first_rejected_line == 0 || u.line < sr.first_rejected_line)
+        sr.first_rejected_line = u.line;
+    }
   }
   std::vector<std::vector<std::pair<double, EncoderReading>>> enc_by_seg(plan.segments.size());
   for (const EncoderAt& e : encoder) {

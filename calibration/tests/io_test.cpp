@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <sstream>
 #include <string>
 
@@ -235,6 +236,53 @@ TEST(Recording, CorruptFramesAreCountedAndWarnedNotFitted) {
   EXPECT_TRUE(warned);
   const CalibrationResult r = calibrate(s.plan, rec.segments);
   EXPECT_EQ(r.termination, "CONVERGENCE");
+}
+
+TEST(Recording, ASegmentWithFivePercentCorruptFramesIsAnErrorNamingIt) {
+  // A bad CRC hides the frame's own time stamp: it is placed in its segment by its candump
+  // line time. 5 % of one segment's frames corrupted: more than the 1 % allowed, exit 65
+  // (kData) naming that segment and the first corrupt line; 1 in 200 (0.5 %) only warns, and
+  // the warning names the segment.
+  for (const std::size_t every : {std::size_t{20}, std::size_t{200}}) {
+    Sim s = simulate();
+    const std::size_t k = 6;
+    const PlanSegment& seg = s.plan.segments[k];
+    std::size_t pos = 0, n = 0, flipped = 0, first_line = 0, line = 0;
+    while (pos < s.log.size()) {
+      const std::size_t end = s.log.find('\n', pos);
+      ++line;
+      const double t = std::strtod(s.log.c_str() + pos + 1, nullptr);  // "(sss.uuuuuu) ..."
+      const std::size_t hash = s.log.find("##1", pos);
+      // Clear of the edges: which segment a frame on an edge belongs to is not the point.
+      if (t > seg.start_s + 0.001 && t < seg.end_s - 0.001 && hash < end && n++ % every == 0) {
+        char& c = s.log[hash + 40];
+        c = c == '0' ? '1' : '0';
+        ++flipped;
+        if (first_line == 0) first_line = line;
+      }
+      pos = end == std::string::npos ? s.log.size() : end + 1;
+    }
+    ASSERT_GT(flipped, 4u) << every;
+    const std::string where = "table.log:" + std::to_string(first_line);
+    if (every == 20) {
+      CalibrationError::Kind kind{};
+      const std::string w = error_of([&] { read_recording_text(s.log, "table.log", s.plan); }, &kind);
+      EXPECT_EQ(kind, CalibrationError::Kind::kData);
+      EXPECT_NE(w.find(s.plan.describe_segment(k) + ": " + std::to_string(flipped) + " of "),
+                std::string::npos) << w;
+      EXPECT_NE(w.find("rejected by the intake (first at " + where + ")"), std::string::npos) << w;
+      EXPECT_EQ(w.find(s.plan.describe_segment(k + 1) + ":"), std::string::npos) << w;
+    } else {
+      const Recording rec = read_recording_text(s.log, "table.log", s.plan);
+      EXPECT_EQ(rec.report.rejected, flipped);
+      EXPECT_EQ(rec.report.segments[k].rejected, flipped);
+      bool named = false;
+      for (const std::string& w : rec.report.warnings)
+        named = named || (w.find(s.plan.describe_segment(k) + ": " + std::to_string(flipped)) == 0 &&
+                          w.find(where) != std::string::npos);
+      EXPECT_TRUE(named);
+    }
+  }
 }
 
 TEST(Recording, EncoderRateWinsOverThePlan) {
