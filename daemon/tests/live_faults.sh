@@ -2,26 +2,28 @@
 # CTest daemon_live_faults (label hil): gyrolessd live on vcan0 (hil/vm/with-vcan) through
 #   downup   vcan0 goes down mid-stream and comes back: the daemon says so, reopens its
 #            sockets without a restart and estimates the rest of the flight accurately
-#   silent   cluster 2 stops sending for 400 instants (0.8 s as played): estimates continue
+#   silent   cluster 2 stops sending for 400 instants (1.6 s as played): estimates continue
 #            from cluster 1, flagged degraded; cluster 2 is marked stale (after a stale timeout
-#            of 0.15 s), every lost sample is counted, and it is used again when it returns
+#            of 0.5 s), every lost sample is counted, and it is used again when it returns
 # Usage: live_faults.sh GYROLESS_HIL GYROLESSD CAPTURE_CHECK WORK_DIR
 source "$(dirname "$0")/live_common.sh"
 
 simulate sim 0.25
 with_can sim/config.toml normal.toml "${relaxed[@]}"
-# The silence is the test: a stale timeout well inside it (0.15 s of the 0.8 s). A stall of
-# the whole guest cannot make a cluster stale (a stall longer than the timeout restarts the
-# traffic: every cluster is waited for again), so only a stall that starts in the first
-# 0.15 s of the silence and lasts past its end (0.65 s) could hide it. The deadline is above
-# the stale timeout, so a silent instant is fused when the next instant supersedes it or when
-# cluster 2 is stale, never by a clock race.
-with_can sim/config.toml silent.toml "stale_timeout_s = 0.15" "deadline_s = 2.0"
+# The silence is the test: a stale timeout well inside it (0.5 s of the 1.6 s) and above the
+# stalls of a loaded guest (up to 0.2 s seen with two busy loops on the host). A stall longer
+# than the timeout would restart the traffic (every cluster waited for again: a stalled daemon
+# must not call a cluster stale), so a stale timeout below the stalls could hide the silence.
+# The deadline is above the stale timeout, so a silent instant is fused when the next instant
+# supersedes it or when cluster 2 is stale, never by a clock race. Played 8x slower (250
+# instants/s), which the loaded guest's daemon keeps up with.
+with_can sim/config.toml silent.toml "stale_timeout_s = 0.5" "deadline_s = 2.0"
 stretch sim/samples.log all.log 4
+stretch sim/samples.log slow.log 8
 head -n 200 all.log > first.log    # instants 0..99
 sed -n '201,400p' all.log > second.log  # instants 100..199
 # Cluster 2 (03200002) silent for instants 60..459: lines 121..920.
-awk 'NR >= 121 && NR <= 920 && $3 ~ /^03200002#/ { next } { print }' all.log > silent.log
+awk 'NR >= 121 && NR <= 920 && $3 ~ /^03200002#/ { next } { print }' slow.log > silent.log
 
 cat > guest.sh <<'GUEST'
 source ./guest_lib.sh
