@@ -161,6 +161,7 @@ Socket::Socket(Socket&& other) noexcept
     : fd_(std::exchange(other.fd_, -1)),
       ifindex_(other.ifindex_),
       fd_capable_(other.fd_capable_),
+      stamped_(other.stamped_),
       iface_(std::move(other.iface_)),
       overflow_(other.overflow_),
       overflow_reported_(other.overflow_reported_),
@@ -177,6 +178,7 @@ Socket& Socket::operator=(Socket&& other) noexcept {
     fd_ = std::exchange(other.fd_, -1);
     ifindex_ = other.ifindex_;
     fd_capable_ = other.fd_capable_;
+    stamped_ = other.stamped_;
     iface_ = std::move(other.iface_);
     overflow_ = other.overflow_;
     overflow_reported_ = other.overflow_reported_;
@@ -266,6 +268,7 @@ OpenResult Socket::open(std::string_view iface, const Options& options) {
   if (!setopt_int(fd, SOL_CAN_RAW, CAN_RAW_RECV_OWN_MSGS, options.recv_own_msgs ? 1 : 0)) {
     return fail("setsockopt(CAN_RAW_RECV_OWN_MSGS)");
   }
+  s.stamped_ = options.timestamps != Timestamps::kNone;
   switch (options.timestamps) {
     case Timestamps::kNone: break;
     case Timestamps::kSocket:
@@ -343,6 +346,7 @@ ReceiveResult Socket::receive(std::span<ReceivedFrame> out) noexcept {
     return res;
   }
   std::size_t count = 0;
+  std::int64_t now_ns = 0;  // CLOCK_REALTIME of this call, read only if a frame lacks a stamp
   for (std::size_t i = 0; i < static_cast<std::size_t>(got); ++i) {
     const auto len = headers_[i].msg_len;
     if (len != CAN_MTU && len != CANFD_MTU) continue;  // not a frame we understand
@@ -374,6 +378,14 @@ ReceiveResult Socket::receive(std::span<ReceivedFrame> out) noexcept {
         std::memcpy(&drops, CMSG_DATA(c), sizeof drops);
         note_drops(drops);
       }
+    }
+    if (stamped_ && rf.timestamp_ns == 0) {
+      if (now_ns == 0) {
+        timespec ts{};
+        ::clock_gettime(CLOCK_REALTIME, &ts);
+        now_ns = to_ns(ts);
+      }
+      rf.timestamp_ns = now_ns;
     }
     rf.overflow = overflow_;
   }

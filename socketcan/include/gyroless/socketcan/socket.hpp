@@ -93,7 +93,11 @@ struct Options {
 /// One received frame.
 struct ReceivedFrame {
   can::Frame frame;
-  std::int64_t timestamp_ns{0};  // per Options::timestamps (CLOCK_REALTIME ns), 0 = none
+  /// Per Options::timestamps (CLOCK_REALTIME ns), 0 = none. A frame the kernel did not stamp
+  /// although stamps are on (the first frames after a socket switched them on: the kernel
+  /// enables receive stamping from a work queue) gets the time of the receive() call instead,
+  /// as the kernel itself does for SO_TIMESTAMPNS.
+  std::int64_t timestamp_ns{0};
   int ifindex{0};                // interface it came from
   std::uint32_t overflow{0};     // SO_RXQ_OVFL: frames the kernel dropped on this socket so far
   bool local{false};             // sent by a socket of this host (MSG_DONTROUTE)
@@ -176,6 +180,7 @@ class Socket {
   int fd_{-1};
   int ifindex_{0};
   bool fd_capable_{false};
+  bool stamped_{false};  // Options::timestamps != kNone
   std::string iface_;
   void note_drops(std::uint32_t drops) noexcept;
 
