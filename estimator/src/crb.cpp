@@ -24,6 +24,21 @@ Eigen::Matrix<double, 3, 9> detail::exact_jacobian(const SensorKinematics& k, st
   return h;
 }
 
+Mat3 detail::embedded_inverse(const Mat3& c, std::uint32_t out) noexcept {
+  if (out == 0) return c.inverse();
+  Mat3 sub = c;
+  for (int a = 0; a < 3; ++a)
+    if (out & (1u << a)) {
+      sub.row(a).setZero();
+      sub.col(a).setZero();
+      sub(a, a) = 1.0;
+    }
+  Mat3 w = sub.inverse();
+  for (int a = 0; a < 3; ++a)
+    if (out & (1u << a)) w(a, a) = 0.0;
+  return w;
+}
+
 namespace {
 
 using detail::Mat9;
@@ -61,20 +76,7 @@ Mat6 cramer_rao_bound(const ClusterGeometry& g, const Vec3& phase, const Vec3& f
     const Eigen::Matrix<double, 3, 9> h = detail::exact_jacobian(k, i, w);
     const std::uint32_t axes = (excluded_channels >> (3 * i)) & 7u;
     if (axes == 7u) continue;
-    Mat3 weight = cov.inverse();
-    if (axes != 0) {
-      // The inverse of the covariance of the remaining axes, embedded.
-      Mat3 sub = cov;
-      for (int a = 0; a < 3; ++a)
-        if (axes & (1u << a)) {
-          sub.row(a).setZero();
-          sub.col(a).setZero();
-          sub(a, a) = 1.0;
-        }
-      weight = sub.inverse();
-      for (int a = 0; a < 3; ++a)
-        if (axes & (1u << a)) weight(a, a) = 0.0;
-    }
+    const Mat3 weight = detail::embedded_inverse(cov, axes);
     n.noalias() += (h.transpose() * weight).lazyProduct(h);
   }
   return rate_covariance(n);

@@ -5,22 +5,6 @@
 namespace gyroless::detail {
 namespace {
 
-/// The inverse of the covariance of the axes not in `out` (bit a: axis a), embedded in 3x3.
-Mat3 embedded_inverse(const Mat3& c, std::uint32_t out) noexcept {
-  if (out == 0) return c.inverse();
-  Mat3 sub = c;
-  for (int a = 0; a < 3; ++a)
-    if (out & (1u << a)) {
-      sub.row(a).setZero();
-      sub.col(a).setZero();
-      sub(a, a) = 1.0;
-    }
-  Mat3 w = sub.inverse();
-  for (int a = 0; a < 3; ++a)
-    if (out & (1u << a)) w(a, a) = 0.0;
-  return w;
-}
-
 /// x^T m^-1 x for a symmetric positive-definite 3x3 m (0 when it is not).
 double quadratic(const Mat3& m, const Vec3& x) noexcept {
   const Eigen::LLT<Mat3> llt(m);

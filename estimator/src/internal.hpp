@@ -232,5 +232,8 @@ Vec3 exact_model(const SensorKinematics& k, std::size_t i, const Vec3& f0, const
                  const Vec3& w) noexcept;
 Eigen::Matrix<double, 3, 9> exact_jacobian(const SensorKinematics& k, std::size_t i,
                                            const Vec3& w) noexcept;
+/// The inverse of the 3x3 covariance c restricted to the axes not in `out` (bit a: axis a),
+/// embedded in 3x3 with zeros for the axes left out: a sensor's weight without those axes.
+Mat3 embedded_inverse(const Mat3& c, std::uint32_t out) noexcept;
 
 }  // namespace gyroless::detail
