@@ -40,7 +40,7 @@ add_subdirectory(sim)         # gyroless::sim        rigid-body trajectories, se
 add_subdirectory(can-protocol) # gyroless::can       CAN frames, CANaerospace, DBC, candump logs
 add_subdirectory(socketcan)   # gyroless::socketcan  RAII SocketCAN CAN_RAW sockets (Linux)
 add_subdirectory(config)      # gyroless::config     TOML configuration with line-accurate errors
-add_subdirectory(calibration) # gyroless::calibration spin-table calibration (Ceres) + gyroless-cal
+add_subdirectory(calibration) # gyroless::calibration_file (no Ceres), gyroless::calibration (Ceres) + gyroless-cal
 add_subdirectory(pipeline)    # gyroless::pipeline   sample files, assembly, estimation, fusion, outputs
 # Executables (thin mains)
 add_subdirectory(daemon)      # gyrolessd

@@ -2,19 +2,33 @@
 # gyroless-cal tool (a thin main over cli.cpp).
 # Sanitizer builds: see cmake/GyrolessWarnings.cmake for Eigen's allocator convention,
 # which must match Debian's (non-sanitized) libceres across every binary.
+# gyroless::calibration_file: the calibration file alone (read, check, write, correct), without
+# Ceres. The daemon links this and never the fit: which archive members a static link pulls in
+# depends on the optimisation level (a weak inline symbol at -O1 can pull solver.o, and Ceres
+# with it), so only a link line without Ceres keeps the daemon package free of it in every build.
+add_library(gyroless_calibration_file src/calibration_file.cpp)
+add_library(gyroless::calibration_file ALIAS gyroless_calibration_file)
+target_include_directories(gyroless_calibration_file PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+# Its header takes a fit's result (calibration.hpp: the plan's and recording's types), hence
+# can and sim; neither brings Ceres.
+target_link_libraries(gyroless_calibration_file
+  PUBLIC gyroless::core gyroless::fileio gyroless::can gyroless::sim
+  PRIVATE spdlog::spdlog tomlplusplus::tomlplusplus)
+gyroless_target_defaults(gyroless_calibration_file)
+
 add_library(gyroless_calibration
   src/plan.cpp
   src/recording.cpp
   src/sha256.cpp
   src/solver.cpp          # every Ceres AutoDiff residual (slow to compile): keep them here
   src/report.cpp
-  src/calibration_file.cpp
   src/simulate.cpp)
 add_library(gyroless::calibration ALIAS gyroless_calibration)
 target_include_directories(gyroless_calibration PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(gyroless_calibration
-  PUBLIC gyroless::core gyroless::sim gyroless::can gyroless::fileio
+  PUBLIC gyroless::calibration_file gyroless::core gyroless::sim gyroless::can gyroless::fileio
   PRIVATE Ceres::ceres spdlog::spdlog tomlplusplus::tomlplusplus)
 gyroless_target_defaults(gyroless_calibration)
 # Ceres' and glog's headers trip our stricter warnings: include them as system headers.

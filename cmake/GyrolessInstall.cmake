@@ -115,7 +115,9 @@ set(CPACK_DEBIAN_PACKAGE_CONTROL_STRICT_PERMISSION ON)
 include(CPack)
 
 # ---- Tests of the installed tree -------------------------------------------------------------
-if(GYROLESS_BUILD_TESTS)
+# Not in a sanitizer build: a package of instrumented binaries is nothing anyone installs, and
+# these tests check the layout and the Depends once per CI run (the default build).
+if(GYROLESS_BUILD_TESTS AND NOT GYROLESS_SANITIZE)
   # Installs into a temporary DESTDIR (prefix /usr, like the .deb) and checks the file list and
   # the paths written into the unit. Needs the executables built (the default build).
   add_test(NAME systemd_install_tree

@@ -14,9 +14,8 @@ target_include_directories(gyroless_pipeline PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(gyroless_pipeline
   PUBLIC gyroless::config gyroless::can gyroless::estimator gyroless::core gyroless::fileio
-  # Only the calibration-file reader is used (no Ceres symbols): with the toolchain's
-  # --as-needed the daemon does not depend on libceres at run time.
-  PRIVATE gyroless::calibration)
+  # Only the calibration-file reader, never the fit: no Ceres on the daemon's link line.
+  PRIVATE gyroless::calibration_file)
 gyroless_target_defaults(gyroless_pipeline)
 
 if(GYROLESS_BUILD_TESTS)

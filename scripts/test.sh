@@ -9,7 +9,10 @@ jobs=$(nproc)
 scripts/deps.sh
 
 echo "== build (warnings are errors)"
-cmake -S . -B build/ci -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DGYROLESS_WERROR=ON
+# -g1 (line tables: backtraces keep file:line) instead of -g: a quarter less compile time on
+# Eigen-heavy files, which keeps the whole script under 45 minutes on 2 cores.
+cmake -S . -B build/ci -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DGYROLESS_WERROR=ON \
+      -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG"
 cmake --build build/ci -j "$jobs"
 echo "== tests"
 ctest --test-dir build/ci --output-on-failure -j "$jobs"
@@ -19,8 +22,9 @@ if [ "${1:-}" != "--no-sanitizers" ]; then
   can-protocol/fuzz/run.sh "${GYROLESS_FUZZ_SECONDS:-30}"
 
   echo "== build (ASan + UBSan)"
-  # -O1 keeps Eigen's bounds assertions on and the statistical tests quick.
-  cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DGYROLESS_WERROR=ON \
+  # -O1 keeps Eigen's bounds assertions on and the statistical tests quick; -g1 is enough for
+  # the sanitizers' reports (file:line) and compiles a third faster than -g.
+  cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" -DGYROLESS_WERROR=ON \
         -DGYROLESS_SANITIZE=ON -DGYROLESS_BUILD_BENCHMARKS=OFF
   cmake --build build/asan -j "$jobs"
   echo "== tests under ASan + UBSan"
