@@ -22,6 +22,7 @@ add_library(gyroless_calibration
   src/recording.cpp
   src/sha256.cpp
   src/solver.cpp          # every Ceres AutoDiff residual (slow to compile): keep them here
+  src/model_check.cpp     # the fit's residual structure against each channel's noise
   src/report.cpp
   src/simulate.cpp)
 add_library(gyroless::calibration ALIAS gyroless_calibration)
@@ -63,7 +64,7 @@ if(GYROLESS_BUILD_TESTS)
     SOURCES tests/no_alloc_test.cpp
     LIBS gyroless::calibration gyroless::counting_allocator)
   gyroless_add_test(calibration_fit_test LABELS calibration
-    SOURCES tests/fit_test.cpp
+    SOURCES tests/fit_test.cpp tests/real_table_test.cpp
     LIBS gyroless::calibration gyroless::estimator)
   if(GYROLESS_SANITIZE)
     # Under ASan+UBSan (-O1) the multi-seed statistics and the rocket check are the heaviest;

@@ -49,6 +49,7 @@ SensorCorrection ClusterCalibration::sensor_correction() const noexcept {
 ClusterGeometry ClusterCalibration::corrected_geometry(const ClusterGeometry& nominal) const noexcept {
   ClusterGeometry g = nominal;
   g.amplitude_m = nominal.amplitude_m.cwiseProduct(vibration_factor);
+  if (spacing_m) g.spacing_m = *spacing_m;
   return g;
 }
 
@@ -82,6 +83,8 @@ ClusterCalibration to_cluster_calibration(const CalibrationResult& r,
   }
   c.vibration_factor = r.vibration_factor;
   c.vibration_factor_sigma = r.vibration_factor_sigma;
+  c.spacing_m = r.spacing_m;
+  c.spacing_sigma_m = r.spacing_sigma_m;
   c.recording_sha256 = recording_sha256;
   c.created_utc = created_utc;
   return c;
@@ -100,7 +103,7 @@ std::string format_calibration_file(const CalibrationResult& r, const Calibratio
   s += fmt::format("recording_sha256 = \"{}\"\n", info.recording_sha256);
   s += fmt::format("plan = \"{}\"\n", info.plan);
   s += fmt::format("plan_sha256 = \"{}\"\n", info.plan_sha256);
-  s += "frame = \"F0-symmetric\"\n\n";
+  s += "frame = \"lever-arms\"  # the cluster frame is fixed by the lever arms D_j\n\n";
   s += fmt::format("[fit]\nsamples = {}\nparameters = {}\nchi2_per_dof = {}\n"
                    "sigma_scale = {}\niterations = {}\ntermination = \"{}\"\n\n",
                    r.samples, r.parameters, num(r.chi2_per_dof()), num(r.sigma_scale),
@@ -108,6 +111,10 @@ std::string format_calibration_file(const CalibrationResult& r, const Calibratio
   s += fmt::format("[vibration]\n# effective n*omega of V1 V2 V3 relative to the nominal geometry\n"
                    "amplitude_frequency_factor = {}\namplitude_frequency_factor_sigma = {}\n\n",
                    vec(r.vibration_factor), vec(r.vibration_factor_sigma));
+  if (r.spacing_m)
+    s += fmt::format("[geometry]\n# fitted F0 -> Fj spacings D_x, D_y, D_z (V_j vibrates about D_j / 2)\n"
+                     "spacing_m = {}\nspacing_sigma_m = {}\n\n",
+                     vec(*r.spacing_m), vec(r.spacing_sigma_m));
   for (std::size_t i = 0; i < kSensors; ++i) {
     const SensorCalibration& c = r.sensors[i];
     s += fmt::format("[sensor.{}]\n", kNames[i]);
@@ -160,6 +167,17 @@ ClusterCalibration load_calibration_text(const std::string& text, const std::str
   c.vibration_factor_sigma = r.vec3(*vib, "amplitude_frequency_factor_sigma", vline);
   if ((c.vibration_factor.array() <= 0.0).any())
     r.fail(vline, "amplitude_frequency_factor must be > 0");
+  // [geometry] (optional: files written before the spacings were fitted have none; the
+  // configured geometry is used then).
+  if (const toml::table* geo = r.table(root, "geometry")) {
+    const int gline = detail::line_of(*geo, 1);
+    const Vec3 sp = r.vec3(*geo, "spacing_m", gline);
+    if ((sp.array() <= 0.0).any() || (sp.array() > 10.0).any())
+      r.fail(detail::key_line(*geo, "spacing_m", gline),
+             "spacing_m must be > 0 and <= 10 m on every axis");
+    c.spacing_m = sp;
+    c.spacing_sigma_m = r.vec3(*geo, "spacing_sigma_m", gline);
+  }
   const toml::table* sensors = r.table(root, "sensor");
   if (sensors == nullptr) r.fail(1, "missing tables [sensor.F0] ... [sensor.V3]");
   for (std::size_t i = 0; i < kSensors; ++i) {

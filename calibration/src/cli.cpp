@@ -51,7 +51,8 @@ int exit_for(CalibrationError::Kind k) {
     case CalibrationError::Kind::kFile: return kCalExitConfig;
     case CalibrationError::Kind::kData:
     case CalibrationError::Kind::kUnobservable:
-    case CalibrationError::Kind::kSolve: return kCalExitDataErr;
+    case CalibrationError::Kind::kSolve:
+    case CalibrationError::Kind::kModel: return kCalExitDataErr;
   }
   return kCalExitSoftware;
 }
@@ -74,6 +75,11 @@ struct SimOptions {
   bool encoder{false};
   std::string errors{"paper,bias"};
   std::string iface{"can0"};
+  // What a real table gives (docs/calibration.md, "Simulated recordings").
+  double rate_error{0.0};
+  std::vector<double> f0_misalignment_mrad{0.0, 0.0, 0.0};
+  std::vector<double> spacing_error_mm{0.0, 0.0, 0.0};
+  double vibration_sigma{0.0};
 };
 
 int run_calibrate(const CalOptions& o) {
@@ -103,7 +109,7 @@ int run_calibrate(const CalOptions& o) {
   so.progress = [](int it, double cost, double grad) {
     spdlog::info("gyroless-cal: iteration {:3d}: cost {:.6e}, max |gradient| {:.3e}", it, cost, grad);
   };
-  const CalibrationResult r = calibrate(plan, rec.segments, so);
+  const CalibrationResult r = calibrate(plan, rec.segments, so, statistics_source(plan, rec));
   for (const std::string& w : r.warnings) spdlog::warn("{}", w);
   CalibrationFileInfo info;
   info.recording = std::filesystem::path(o.recording).filename().string();
@@ -113,8 +119,10 @@ int run_calibrate(const CalOptions& o) {
   info.created_utc = utc_now();
   info.tool_version = GYROLESS_VERSION;
   write_atomic(o.output, format_calibration_file(r, info));
-  spdlog::info("gyroless-cal: chi2/dof {:.4f}, {} iterations ({}); wrote {}", r.chi2_per_dof(),
-               r.iterations, r.termination, o.output);
+  spdlog::info("gyroless-cal: chi2/dof {:.4f}, model check {:.3f} on {:.0f} dof (p {:.2g}), "
+               "{} iterations in {} pass(es) ({}); wrote {}", r.chi2_per_dof(), r.model.ratio(),
+               r.model.harmonic_dof, r.model.p_value, r.iterations, r.passes, r.termination,
+               o.output);
   if (!o.report.empty()) {
     write_atomic(o.report, format_report(plan, rec.report, r));
     spdlog::info("gyroless-cal: wrote {}", o.report);
@@ -147,8 +155,15 @@ int run_simulate(const SimOptions& o) {
   const std::string plan_text = format_plan(standard_plan(po));
   const TestPlan plan = parse_plan_text(plan_text, (dir / "plan.toml").string());
   const sim::ErrorModel model = sim::ErrorModel::with(*errors);
-  const TableTruth truth = draw_table_truth(plan, model, o.seed, 0);
+  TruthOptions to;
+  to.vibration_sigma = o.vibration_sigma;
+  for (int a = 0; a < 3; ++a) {
+    to.f0_misalignment_rad[a] = 1e-3 * o.f0_misalignment_mrad[static_cast<std::size_t>(a)];
+    to.spacing_error_m[a] = 1e-3 * o.spacing_error_mm[static_cast<std::size_t>(a)];
+  }
+  const TableTruth truth = draw_table_truth(plan, model, o.seed, 0, to);
   TableSimOptions so;
+  so.rate_error = o.rate_error;
   so.rate_hz = o.rate_hz;
   so.seed = o.seed;
   so.encoder = o.encoder;
@@ -204,6 +219,18 @@ int gyroless_cal_main(int argc, char** argv) {
   sim_cmd->add_option("--errors", so.errors, "Error sources (gyroless-hil simulate's list)")
       ->default_val("paper,bias");
   sim_cmd->add_option("--can-iface", so.iface, "Interface name in the log")->default_val("can0");
+  sim_cmd->add_option("--rate-error", so.rate_error,
+                      "The table turns at plan rate x (1 + this): a plan that is not the table")
+      ->check(CLI::Range(-0.5, 0.5))->default_val(0.0);
+  sim_cmd->add_option("--f0-misalignment-mrad", so.f0_misalignment_mrad,
+                      "F0's misalignment about x,y,z, mrad (F0 is not symmetric)")
+      ->delimiter(',')->expected(3)->default_str("0,0,0");
+  sim_cmd->add_option("--spacing-error-mm", so.spacing_error_mm,
+                      "True F0->Fj spacing minus the plan's, x,y,z, mm (a lever arm not as drawn)")
+      ->delimiter(',')->expected(3)->default_str("0,0,0");
+  sim_cmd->add_option("--vibration-sigma", so.vibration_sigma,
+                      "True vibration amplitude x frequency factors drawn as 1 + N(0, this^2)")
+      ->check(CLI::NonNegativeNumber)->default_val(0.0);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -83,19 +83,23 @@ SegmentAccumulator::SegmentAccumulator(std::size_t segment, double rate_radps, d
   s_.segment = segment;
   s_.rate_radps = rate_radps;
   s_.t_mid = t_mid;
-  for (int i = 0; i < kSensors; ++i) s_.sensors[static_cast<std::size_t>(i)].basis = i >= 4 ? 5 : 3;
+  for (int i = 0; i < kSensors; ++i)
+    s_.sensors[static_cast<std::size_t>(i)].basis = i >= 4 ? kMaxBasis : kFixedBasis;
 }
 
 void SegmentAccumulator::add(double t, const Channels& y, const Vec3& phase) noexcept {
   const double tau = t - s_.t_mid;
   const double a = s_.rate_radps * tau;
+  const double c = std::cos(a);
+  const double sn = std::sin(a);
   Eigen::Matrix<double, kMaxBasis, 1> phi;
-  phi << 1.0, std::cos(a), std::sin(a), 0.0, 0.0;
+  phi << 1.0, c, sn, tau * c, tau * sn, 0.0, 0.0;
+  s_.half_length_s = std::max(s_.half_length_s, std::abs(tau));
   for (int i = 0; i < kSensors; ++i) {
     SensorStatistics& st = s_.sensors[static_cast<std::size_t>(i)];
     if (i >= 4) {
-      phi[3] = std::cos(phase[i - 4]);
-      phi[4] = std::sin(phase[i - 4]);
+      phi[5] = std::cos(phase[i - 4]);
+      phi[6] = std::sin(phase[i - 4]);
     }
     const Vec3 v = y.segment<3>(3 * i);
     const int k = st.basis;
@@ -281,56 +285,48 @@ Recording read_recording_text(const std::string& text, const std::string& name,
         sr.first_rejected_line = u.line;
     }
   }
-  std::vector<std::vector<std::pair<double, EncoderReading>>> enc_by_seg(plan.segments.size());
+  rec.encoder.resize(plan.segments.size());
   for (const EncoderAt& e : encoder) {
     const double t =
         static_cast<double>(static_cast<std::int64_t>(e.line_us) - offset_us) * 1e-6;
-    if (const auto seg = segment_at(t)) enc_by_seg[*seg].push_back({t, e.r});
+    if (const auto seg = segment_at(t)) rec.encoder[*seg].push_back({t, e.r});
   }
 
-  // Rates and accumulators.
-  std::vector<SegmentAccumulator> acc;
-  acc.reserve(plan.segments.size());
+  // The rates the first statistics are built with: the encoder's mean where it has one (the
+  // fit then takes it as a measurement), else the plan's (the fit's start value).
+  rec.samples.resize(plan.segments.size());
+  for (std::size_t s = 0; s < plan.segments.size(); ++s)
+    rec.samples[s].reserve(rep.segments[s].samples);
+  for (const Stored& x : stored) rec.samples[x.segment].push_back({x.t, x.y, x.phase});
+  std::vector<double> rates(plan.segments.size());
   for (std::size_t s = 0; s < plan.segments.size(); ++s) {
     const PlanSegment& ps = plan.segments[s];
     SegmentReport& sr = rep.segments[s];
-    sr.encoder_frames = enc_by_seg[s].size();
-    double rate = ps.rate_radps;
+    sr.encoder_frames = rec.encoder[s].size();
+    sr.rate_radps = ps.rate_radps;
+    rates[s] = ps.rate_radps;
     double sum = 0.0;
     std::size_t n_rate = 0;
-    for (const auto& [t, r] : enc_by_seg[s]) {
-      if (r.rate_valid) {
-        sum += r.rate_radps;
+    for (const EncoderAtTime& e : rec.encoder[s]) {
+      if (e.reading.rate_valid) {
+        sum += e.reading.rate_radps;
         ++n_rate;
       }
     }
     if (n_rate > 0) {
-      const double enc = sum / static_cast<double>(n_rate);
+      const auto enc = std::optional<double>(sum / static_cast<double>(n_rate));
       sr.encoder_rate_radps = enc;
-      if (std::abs(enc - ps.rate_radps) >
+      if (std::abs(*enc - ps.rate_radps) >
           std::max(options.rate_warning_fraction * std::abs(ps.rate_radps), 0.01))
         rep.warnings.push_back(fmt::format(
             "{}: the table encoder says {:.6g} rad/s, the plan {:.6g} rad/s: using the encoder",
-            plan.describe_segment(s), enc, ps.rate_radps));
-      rate = enc;
+            plan.describe_segment(s), *enc, ps.rate_radps));
+      rates[s] = *enc;
+      sr.rate_radps = *enc;
       sr.rate_source = "encoder";
     }
-    sr.rate_radps = rate;
-    const double t_mid = 0.5 * (ps.start_s + ps.end_s);
-    acc.emplace_back(s, rate, t_mid);
-    // Encoder angle at t_mid: circular mean of angle - rate (t - t_mid).
-    double c = 0.0;
-    double si = 0.0;
-    for (const auto& [t, r] : enc_by_seg[s]) {
-      if (!r.angle_valid) continue;
-      const double a = r.angle_rad - rate * (t - t_mid);
-      c += std::cos(a);
-      si += std::sin(a);
-    }
-    if (c != 0.0 || si != 0.0) acc.back().statistics().encoder_angle_rad = std::atan2(si, c);
   }
-  for (const Stored& x : stored) acc[x.segment].add(x.t, x.y, x.phase);
-  for (std::size_t s = 0; s < acc.size(); ++s) rec.segments.push_back(acc[s].statistics());
+  rec.segments = statistics_at(plan, rec, rates);
 
   // Per-segment verdicts: every failing segment in one message.
   std::string errors;
@@ -384,6 +380,58 @@ Recording read_recording_text(const std::string& text, const std::string& name,
   }
 
   return rec;
+}
+
+std::vector<SegmentStatistics> statistics_at(const TestPlan& plan, const Recording& rec,
+                                             const std::vector<double>& rates) {
+  std::vector<SegmentStatistics> out;
+  out.reserve(plan.segments.size());
+  for (std::size_t s = 0; s < plan.segments.size(); ++s) {
+    const PlanSegment& ps = plan.segments[s];
+    const double rate = s < rates.size() ? rates[s] : ps.rate_radps;
+    const double t_mid = 0.5 * (ps.start_s + ps.end_s);
+    SegmentAccumulator acc(s, rate, t_mid);
+    if (s < rec.samples.size())
+      for (const RecordedSample& x : rec.samples[s]) acc.add(x.t, x.y, x.phase_rad);
+    SegmentStatistics& st = acc.statistics();
+    if (s < rec.encoder.size()) {
+      // Angle at t_mid: circular mean of angle - rate (t - t_mid); rate: mean and its standard
+      // error, floored at the frame's resolution.
+      double c = 0.0;
+      double si = 0.0;
+      double sum = 0.0;
+      double sum2 = 0.0;
+      std::size_t n = 0;
+      for (const EncoderAtTime& e : rec.encoder[s]) {
+        if (e.reading.angle_valid) {
+          const double a = e.reading.angle_rad - rate * (e.t - t_mid);
+          c += std::cos(a);
+          si += std::sin(a);
+        }
+        if (e.reading.rate_valid) {
+          sum += e.reading.rate_radps;
+          sum2 += e.reading.rate_radps * e.reading.rate_radps;
+          ++n;
+        }
+      }
+      if (c != 0.0 || si != 0.0) st.encoder_angle_rad = std::atan2(si, c);
+      if (n > 0) {
+        const double dn = static_cast<double>(n);
+        const double mean = sum / dn;
+        const double var = n > 1 ? std::max(0.0, (sum2 - dn * mean * mean) / (dn - 1.0)) : 0.0;
+        st.encoder_rate_radps = mean;
+        st.encoder_rate_sigma_radps = std::max(std::sqrt(var / dn), 1e-6);
+      }
+    }
+    out.push_back(st);
+  }
+  return out;
+}
+
+StatisticsAtRates statistics_source(const TestPlan& plan, const Recording& recording) {
+  return [&plan, &recording](const std::vector<double>& rates) {
+    return statistics_at(plan, recording, rates);
+  };
 }
 
 Recording read_recording(const std::filesystem::path& file, const TestPlan& plan,

@@ -22,8 +22,13 @@ std::string format_report(const TestPlan& plan, const RecordingReport& rec,
                    r.parameters);
   s += fmt::format("- chi2/dof: {:.4f} (chi2 {:.1f}, dof {:.0f}); sigmas scaled by {:.4f}\n",
                    r.chi2_per_dof(), r.chi2, r.dof, r.sigma_scale);
-  s += fmt::format("- Ceres: {} iterations, termination {}, {:.3f} s\n\n", r.iterations,
-                   r.termination, r.solve_seconds);
+  s += fmt::format("- model check: harmonic chi2/dof {:.4f} on {:.0f} dof (p {:.2g}), measured "
+                   "noise {:.3f} x the plan's, {} of {} tests fail\n",
+                   r.model.ratio(), r.model.harmonic_dof, r.model.p_value, r.model.noise_ratio,
+                   r.model.failures.size(), r.model.tests);
+  s += fmt::format("- Ceres: {} iterations in {} pass(es) (statistics rebuilt at the fitted "
+                   "rates between passes), termination {}, {:.3f} s\n\n",
+                   r.iterations, r.passes, r.termination, r.solve_seconds);
   s += "## Residual RMS per sensor and axis (m/s^2)\n\n";
   s += "| sensor | before x | before y | before z | after x | after y | after z |\n";
   s += "|---|---|---|---|---|---|---|\n";
@@ -68,15 +73,36 @@ std::string format_report(const TestPlan& plan, const RecordingReport& rec,
                      m.offset_m.x() * 1e3, m.offset_sigma_m.x() * 1e3, m.offset_m.y() * 1e3,
                      m.offset_sigma_m.y() * 1e3);
   }
-  s += "\n## Segments\n\n| segment | plan line | mount | tilt (deg) | rate (rad/s), source | "
-       "samples | angle (deg) | calibrated abs(g) (m/s^2) |\n|---|---|---|---|---|---|---|---|\n";
+  s += "\n## Table axis and lever arms (1 sigma)\n\n| | planned | fitted |\n|---|---|---|\n";
+  for (const TiltFit& t : r.tilts)
+    s += fmt::format("| axis tilt from the vertical (deg) | {:.4f} | {} |\n",
+                     t.planned_rad * 180.0 / kPi,
+                     t.fitted ? fmt::format("{:.4f} ± {:.4f}", t.tilt_rad * 180.0 / kPi,
+                                            t.sigma_rad * 180.0 / kPi)
+                              : std::string("held (axis near the vertical)"));
+  for (int j = 0; j < 3 && r.spacing_m; ++j)
+    s += fmt::format("| spacing D_{} F0 to F{} (mm) | {:.3f} | {:.3f} ± {:.3f} |\n", "xyz"[j],
+                     j + 1, plan.geometry.spacing_m[j] * 1e3, (*r.spacing_m)[j] * 1e3,
+                     r.spacing_sigma_m[j] * 1e3);
+  s += "\n## Segments\n\n| segment | plan line | mount | tilt (deg) | planned rate (rad/s) | "
+       "encoder rate (rad/s) | fitted rate (rad/s, 1 sigma) | samples | angle (deg) | "
+       "calibrated abs(g) (m/s^2) |\n|---|---|---|---|---|---|---|---|---|---|\n";
   for (std::size_t k = 0; k < r.segments.size(); ++k) {
     const SegmentFit& f = r.segments[k];
     const PlanSegment& ps = plan.segments[k];
-    const std::string src = k < rec.segments.size() ? rec.segments[k].rate_source : "plan";
-    s += fmt::format("| {} | {} | {} | {:.1f} | {:.5g}, {} | {} | {:.2f}{} | {} |\n", k + 1,
+    const std::string enc =
+        f.encoder_rate_radps
+            ? fmt::format("{:.7g} ± {:.2g}", *f.encoder_rate_radps, f.encoder_rate_sigma_radps)
+            : std::string("-");
+    const std::string fitted =
+        f.rate_fitted ? fmt::format("{:.7g} ± {:.2g}", f.rate_radps, f.rate_sigma_radps)
+                      : fmt::format("{:.7g} (held: {})", f.rate_radps,
+                                    ps.is_static() ? "static"
+                                    : f.encoder_rate_radps ? "encoder, axis vertical"
+                                                           : "plan, axis vertical");
+    s += fmt::format("| {} | {} | {} | {:.1f} | {:.7g} | {} | {} | {} | {:.2f}{} | {} |\n", k + 1,
                      ps.line, plan.mounts[ps.mount].name, ps.tilt_rad * 180.0 / kPi,
-                     f.rate_radps, src, f.samples, f.angle_rad * 180.0 / kPi,
+                     f.planned_rate_radps, enc, fitted, f.samples, f.angle_rad * 180.0 / kPi,
                      f.held ? " (held)" : fmt::format(" ± {:.3f}", f.angle_sigma_rad * 180.0 / kPi),
                      f.g_mps2 ? fmt::format("{:.5f}", *f.g_mps2) : std::string("-"));
   }

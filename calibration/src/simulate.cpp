@@ -41,6 +41,10 @@ TableTruth draw_table_truth(const TestPlan& plan, const sim::ErrorModel& model,
     t.sensitivity[i] = e.sensors[i].scale;
     t.bias_mps2[i] = e.sensors[i].bias;
   }
+  if (const double a = o.f0_misalignment_rad.norm(); a > 0.0)
+    t.sensitivity[0] = t.sensitivity[0] *
+                       Mat3(Eigen::AngleAxisd(a, o.f0_misalignment_rad / a).toRotationMatrix());
+  if (!o.spacing_error_m.isZero()) t.spacing_m = plan.geometry.spacing_m + o.spacing_error_m;
   t.noise_mps2 = model.enabled.on(sim::ErrorSource::kNoise) ? model.noise_mps2 : 1e-9;
   sim::Rng rng(sim::derive_seed(seed, {kTableDomain, trial, plan.cluster_id, kTagMount}));
   for (const PlanMount& m : plan.mounts) {
@@ -69,6 +73,7 @@ void simulate_table(const TestPlan& plan, const TableTruth& truth, const TableSi
   const double hi = std::ldexp(1.0, plan.adc.bits - 1) - 1.0;
   ClusterGeometry true_geo = plan.geometry;
   true_geo.amplitude_m = plan.geometry.amplitude_m.cwiseProduct(truth.vibration_factor);
+  if (truth.spacing_m) true_geo.spacing_m = *truth.spacing_m;
   sim::Rng noise(sim::derive_seed(o.seed, {kTableDomain, o.trial, plan.cluster_id, kTagNoise}));
   sim::Rng angles(sim::derive_seed(o.seed, {kTableDomain, o.trial, plan.cluster_id, kTagAngle}));
 
@@ -173,20 +178,26 @@ std::string simulate_recording(const TestPlan& plan, const TableTruth& truth,
   return text;
 }
 
-std::vector<SegmentStatistics> simulate_statistics(const TestPlan& plan, const TableTruth& truth,
-                                                   const TableSimOptions& o) {
-  std::vector<SegmentAccumulator> acc;
-  for (std::size_t s = 0; s < plan.segments.size(); ++s)
-    acc.emplace_back(s, plan.segments[s].rate_radps,
-                     0.5 * (plan.segments[s].start_s + plan.segments[s].end_s));
+StatisticsAtRates simulated_statistics_source(const TestPlan& plan, const TableTruth& truth,
+                                              const TableSimOptions& o) {
+  auto rec = std::make_shared<Recording>();
+  rec->samples.resize(plan.segments.size());
+  rec->encoder.resize(plan.segments.size());
   simulate_table(plan, truth, o, [&](const SimulatedSample& x) {
     if (x.saturated) return;
     for (std::size_t s = 0; s < plan.segments.size(); ++s)
-      if (x.t >= plan.segments[s].start_s && x.t <= plan.segments[s].end_s) acc[s].add(x.t, x.y, x.phase_rad);
+      if (x.t >= plan.segments[s].start_s && x.t <= plan.segments[s].end_s)
+        rec->samples[s].push_back({x.t, x.y, x.phase_rad});
   });
-  std::vector<SegmentStatistics> out;
-  for (auto& a : acc) out.push_back(a.statistics());
-  return out;
+  auto pl = std::make_shared<TestPlan>(plan);
+  return [pl, rec](const std::vector<double>& rates) { return statistics_at(*pl, *rec, rates); };
+}
+
+std::vector<SegmentStatistics> simulate_statistics(const TestPlan& plan, const TableTruth& truth,
+                                                   const TableSimOptions& o) {
+  std::vector<double> rates;
+  for (const PlanSegment& ps : plan.segments) rates.push_back(ps.rate_radps);
+  return simulated_statistics_source(plan, truth, o)(rates);
 }
 
 std::string format_truth(const TableTruth& t, const TestPlan& plan) {
@@ -194,7 +205,8 @@ std::string format_truth(const TableTruth& t, const TestPlan& plan) {
   static const char* const kNames[kSensors] = {"F0", "F1", "F2", "F3", "V1", "V2", "V3"};
   std::string s = "# The true errors of a simulated spin-table recording (gyroless-cal simulate)\n";
   s += fmt::format("cluster_id = {}\nnoise_mps2 = {:.17g}\n", t.cluster_id, t.noise_mps2);
-  s += fmt::format("vibration_factor = {}\n\n", vec(t.vibration_factor));
+  s += fmt::format("vibration_factor = {}\n", vec(t.vibration_factor));
+  s += fmt::format("spacing_m = {}\n\n", vec(t.spacing_m.value_or(plan.geometry.spacing_m)));
   for (std::size_t i = 0; i < kSensors; ++i) {
     const Mat3& S = t.sensitivity[i];
     s += fmt::format("[sensor.{}]\nsensitivity = [{:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, "

@@ -285,7 +285,7 @@ TEST(Recording, ASegmentWithFivePercentCorruptFramesIsAnErrorNamingIt) {
   }
 }
 
-TEST(Recording, EncoderRateWinsOverThePlan) {
+TEST(Recording, TheEncoderRateIsAMeasurementAndTheDataAgree) {
   TableSimOptions so;
   so.encoder = true;
   so.rate_error = 0.02;  // the table really turns 2 % faster than the plan says
@@ -298,20 +298,76 @@ TEST(Recording, EncoderRateWinsOverThePlan) {
     if (s.plan.segments[k].is_static()) continue;
     EXPECT_EQ(sr.rate_source, "encoder");
     EXPECT_NEAR(sr.rate_radps, 1.02 * s.plan.segments[k].rate_radps, 1e-5);
+    ASSERT_TRUE(rec.segments[k].encoder_rate_radps);
+    EXPECT_GE(rec.segments[k].encoder_rate_sigma_radps, 1e-6);  // the frame's resolution
     ++from_encoder;
   }
   EXPECT_EQ(from_encoder, 12u);
   bool warned = false;
   for (const std::string& w : rec.report.warnings) warned = warned || w.find("using the encoder") != std::string::npos;
   EXPECT_TRUE(warned);
-  const CalibrationResult r = calibrate(s.plan, rec.segments);
+  const CalibrationResult r = calibrate(s.plan, rec.segments, {}, statistics_source(s.plan, rec));
   EXPECT_NEAR(r.chi2_per_dof(), 1.0, 5.0 * std::sqrt(2.0 / r.dof));
-  // Without the encoder frames the wrong plan rates do not fit: the fit says so.
+  for (std::size_t k = 0; k < s.plan.segments.size(); ++k) {
+    const SegmentFit& f = r.segments[k];
+    if (s.plan.segments[k].is_static()) continue;
+    ASSERT_TRUE(f.rate_fitted);
+    ASSERT_TRUE(f.encoder_rate_radps);
+    // The encoder (1 urad/s) is far more precise than the data: the fit stays on it.
+    EXPECT_NEAR(f.rate_radps, *f.encoder_rate_radps, 5.0 * f.encoder_rate_sigma_radps);
+    EXPECT_LE(f.rate_sigma_radps, f.encoder_rate_sigma_radps * r.sigma_scale * 1.0001);
+  }
+  for (const std::string& w : r.warnings) EXPECT_EQ(w.find("sigma apart"), std::string::npos) << w;
+  // Without the encoder frames the rates come from the data (gravity turning in the cluster
+  // frame), and the 2 % the plan is off by is reported per segment.
   const Sim t = simulate(1.0, 1, [] { TableSimOptions o; o.rate_error = 0.02; return o; }());
-  const CalibrationResult bad = calibrate(t.plan, read_recording_text(t.log, "t.log", t.plan).segments);
-  EXPECT_GT(bad.chi2_per_dof(), 1.5);
-  ASSERT_FALSE(bad.warnings.empty());
-  EXPECT_NE(bad.warnings[0].find("does not explain the data"), std::string::npos);
+  const Recording trec = read_recording_text(t.log, "t.log", t.plan);
+  const CalibrationResult fitted = calibrate(t.plan, trec.segments, {}, statistics_source(t.plan, trec));
+  EXPECT_GE(fitted.passes, 2);
+  EXPECT_NEAR(fitted.chi2_per_dof(), 1.0, 5.0 * std::sqrt(2.0 / fitted.dof));
+  EXPECT_TRUE(fitted.model.failures.empty());
+  std::size_t named = 0;
+  for (const std::string& w : fitted.warnings) named += w.find("the plan says") != std::string::npos;
+  EXPECT_EQ(named, 12u);
+  for (std::size_t k = 0; k < t.plan.segments.size(); ++k) {
+    if (t.plan.segments[k].is_static()) continue;
+    const SegmentFit& f = fitted.segments[k];
+    EXPECT_NEAR(f.rate_radps, 1.02 * t.plan.segments[k].rate_radps, 4.0 * f.rate_sigma_radps);
+  }
+  // Without the rebuild (one pass, rates to first order only), a 2 % correction is beyond the
+  // linear reach: a warning, never a silent fit.
+  const CalibrationResult once = calibrate(t.plan, trec.segments);
+  bool beyond = false;
+  for (const std::string& w : once.warnings) beyond = beyond || w.find("not exact") != std::string::npos;
+  EXPECT_TRUE(beyond);
+}
+
+TEST(Recording, AnEncoderThatDisagreesWithTheDataIsNamed) {
+  // The encoder's scale is 0.5 % off (it reports rate / 1.005) while the table turns at the
+  // plan's rate: the data and the encoder disagree by far more than their sigmas.
+  TableSimOptions so;
+  so.encoder = true;
+  const Sim s = simulate(1.0, 1, so);
+  Recording rec = read_recording_text(s.log, "table.log", s.plan);
+  for (auto& seg : rec.encoder)
+    for (EncoderAtTime& e : seg) e.reading.rate_radps /= 1.005;
+  std::vector<double> rates;
+  for (const PlanSegment& ps : s.plan.segments) rates.push_back(ps.rate_radps);
+  const std::vector<SegmentStatistics> stats = statistics_at(s.plan, rec, rates);
+  // With an encoder sigma of 1e-2 rad/s (20x the data's on these 1 s segments) the fit stays
+  // with the data, and every rotating segment is named as disagreeing.
+  std::vector<SegmentStatistics> loose = stats;
+  for (SegmentStatistics& st : loose)
+    if (st.encoder_rate_radps) st.encoder_rate_sigma_radps = 1e-2;
+  const CalibrationResult r = calibrate(s.plan, loose);
+  std::size_t named = 0;
+  for (const std::string& w : r.warnings) named += w.find("sigma apart") != std::string::npos;
+  EXPECT_GE(named, 10u);
+  // With the encoder's own 1 urad/s the fit must follow it, and the data cannot: the model
+  // check refuses the fit rather than write a calibration on a wrong encoder.
+  CalibrationError::Kind kind{};
+  const std::string w = error_of([&] { (void)calibrate(s.plan, stats); }, &kind);
+  EXPECT_EQ(kind, CalibrationError::Kind::kModel) << w;
 }
 
 // ---- calibration file ---------------------------------------------------------------------
@@ -344,8 +400,19 @@ TEST(CalibrationFile, RoundTripAndCorrection) {
     EXPECT_TRUE(corrected.segment<3>(3 * static_cast<Eigen::Index>(i)).isApprox(expect, 1e-14));
   }
   const ClusterGeometry g = c.corrected_geometry(ClusterGeometry{});
-  for (int j = 0; j < 3; ++j)
+  ASSERT_TRUE(r.spacing_m);
+  ASSERT_TRUE(c.spacing_m);
+  for (int j = 0; j < 3; ++j) {
     EXPECT_DOUBLE_EQ(g.amplitude_m[j], 0.00254 * r.vibration_factor[j]);
+    EXPECT_EQ(g.spacing_m[j], (*r.spacing_m)[j]);  // the fitted lever arms reach the daemon
+    EXPECT_EQ(c.spacing_sigma_m[j], r.spacing_sigma_m[j]);
+  }
+  // A file without [geometry] (written before the spacings were fitted) keeps the configured.
+  const std::string no_geo = text.substr(0, text.find("[geometry]")) +
+                             text.substr(text.find("[sensor.F0]"));
+  const ClusterCalibration old = load_calibration_text(no_geo, "old.toml", 4);
+  EXPECT_FALSE(old.spacing_m);
+  EXPECT_EQ(old.corrected_geometry(ClusterGeometry{}).spacing_m, ClusterGeometry{}.spacing_m);
   const SensorUncertainty raw{};
   const SensorUncertainty u = c.residual_uncertainty(raw);
   EXPECT_EQ(u.noise_mps2, raw.noise_mps2);
@@ -368,6 +435,8 @@ TEST(CalibrationFile, LoaderErrorsNameFileLineAndReason) {
   const std::string first_line = first_s.substr(0, first_s.find('\n'));
   const std::string first_b = text.substr(text.find("bias_mps2 = ["));
   const std::string b_line = first_b.substr(0, first_b.find('\n'));
+  const std::string first_sp = text.substr(text.find("spacing_m = ["));
+  const std::string sp_line = first_sp.substr(0, first_sp.find('\n'));
   const std::vector<Case> cases = {
       {replace(text, "cluster_id = 4", "cluster_id = 5"), "cluster_id = 5", "calibration of cluster 5"},
       {replace(text, "format_version = 1", "format_version = 2"), "format_version", "not supported"},
@@ -375,6 +444,8 @@ TEST(CalibrationFile, LoaderErrorsNameFileLineAndReason) {
       {replace(text, b_line, "bias_mps2 = [nan, 0, 0]"), "bias_mps2 = [nan", "must be finite"},
       {replace(text, first_line, "sensitivity = [1, 0, 0, 0, 1, 0, 0, 0, 0]"),
        "sensitivity = [1, 0, 0, 0, 1, 0, 0, 0, 0]", "singular"},
+      {replace(text, sp_line, "spacing_m = [0.05, -0.05, 0.05]"), "spacing_m = [0.05, -0.05",
+       "spacing_m must be > 0"},
   };
   for (const Case& c : cases) {
     CalibrationError::Kind kind{};

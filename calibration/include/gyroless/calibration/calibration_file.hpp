@@ -11,6 +11,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 
 namespace gyroless::calibration {
@@ -29,6 +30,8 @@ struct ClusterCalibration {
   std::array<Vec3, kSensors> bias_sigma_mps2{};
   Vec3 vibration_factor{Vec3::Ones()};
   Vec3 vibration_factor_sigma{Vec3::Zero()};
+  std::optional<Vec3> spacing_m;        // fitted D_j ([geometry]); nullopt: the configured ones
+  Vec3 spacing_sigma_m{Vec3::Zero()};
   std::string recording_sha256;
   std::string created_utc;
 
@@ -37,7 +40,8 @@ struct ClusterCalibration {
   /// The same correction as a plain value (what a configured cluster carries).
   SensorCorrection sensor_correction() const noexcept;
   /// The nominal geometry with each vibration amplitude scaled by its calibrated
-  /// amplitude x frequency factor (the Coriolis term is proportional to n omega).
+  /// amplitude x frequency factor (the Coriolis term is proportional to n omega), and the
+  /// fitted spacings D_j where the file has them.
   ClusterGeometry corrected_geometry(const ClusterGeometry& nominal) const noexcept;
   /// What GLS should assume after calibration: scale and cross-axis sigmas from the fit's
   /// 1 sigma (rms over the sensors; cross-axis includes the misalignment), the bias sigma from

@@ -28,6 +28,7 @@ class CalibrationError : public std::runtime_error {
     kData,          // the recording does not support a calibration (exit 65)
     kUnobservable,  // the plan leaves parameters unobservable (exit 65)
     kSolve,         // Ceres did not converge to a usable solution (exit 65)
+    kModel,         // the fit leaves structure the model cannot explain (exit 65)
     kFile,          // a calibration file is invalid (exit 78)
   };
   CalibrationError(Kind kind, const std::string& what) : std::runtime_error(what), kind_(kind) {}

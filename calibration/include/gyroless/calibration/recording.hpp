@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -48,14 +49,17 @@ std::optional<EncoderReading> decode_encoder_frame(const can::Frame& f, std::uin
 // Sufficient statistics
 // ------------------------------------------------------------------------------------------
 
-/// Basis functions of one segment at tau = t - t_mid: 1, cos(w tau), sin(w tau) for every
-/// sensor, plus cos(theta_j), sin(theta_j) of the drive phase for vibrating sensor V_j.
-inline constexpr int kMaxBasis = 5;
+/// Basis functions of one segment at tau = t - t_mid, a = w tau (w: the rate the statistics are
+/// built with): 1, cos a, sin a, tau cos a, tau sin a for every sensor (the tau terms carry a
+/// rate correction to first order: docs/calibration.md, "Table rates from the data"), plus
+/// cos(theta_j), sin(theta_j) of the drive phase for vibrating sensor V_j.
+inline constexpr int kMaxBasis = 7;
+inline constexpr int kFixedBasis = 5;
 using BasisMatrix = Eigen::Matrix<double, kMaxBasis, kMaxBasis>;
 using MomentMatrix = Eigen::Matrix<double, kMaxBasis, 3>;
 
 struct SensorStatistics {
-  int basis{3};                           // 3 fixed, 5 vibrating
+  int basis{kFixedBasis};                 // kFixedBasis fixed, kMaxBasis vibrating
   BasisMatrix gram{BasisMatrix::Zero()};  // sum phi phi^T
   MomentMatrix moment{MomentMatrix::Zero()};  // sum phi y^T
   Vec3 sum_sq{Vec3::Zero()};              // sum y^2 per axis
@@ -65,10 +69,20 @@ struct SegmentStatistics {
   std::size_t segment{0};    // index into the plan
   double rate_radps{0.0};    // the rate the statistics were built with
   double t_mid{0.0};         // tau = t - t_mid
+  double half_length_s{0.0}; // max |tau| of the segment's samples
   std::size_t samples{0};
   std::array<SensorStatistics, kSensors> sensors{};
   std::optional<double> encoder_angle_rad;  // table angle at t_mid from the encoder, if any
+  /// The encoder's mean rate over the segment and the standard error of that mean (floored at
+  /// the frame's 1 urad/s resolution): a measurement of the segment's rate.
+  std::optional<double> encoder_rate_radps;
+  double encoder_rate_sigma_radps{0.0};
 };
+
+/// Rebuilds every plan segment's statistics at the given table rates (one per plan segment).
+/// calibrate() calls it with the fitted rates until the first-order rate terms are negligible.
+using StatisticsAtRates =
+    std::function<std::vector<SegmentStatistics>(const std::vector<double>& rates_radps)>;
 
 /// Accumulates one segment's samples (time order not required).
 class SegmentAccumulator {
@@ -122,10 +136,32 @@ struct RecordingOptions {
   double rate_warning_fraction{0.01};
 };
 
+/// One accepted sample of a segment, kept so the statistics can be rebuilt at a fitted rate.
+struct RecordedSample {
+  double t{0.0};
+  Channels y{Channels::Zero()};
+  Vec3 phase_rad{Vec3::Zero()};
+};
+
+/// One table-encoder reading on the sensor clock.
+struct EncoderAtTime {
+  double t{0.0};
+  EncoderReading reading;
+};
+
 struct Recording {
   RecordingReport report;
-  std::vector<SegmentStatistics> segments;  // one per plan segment, plan order
+  std::vector<SegmentStatistics> segments;  // one per plan segment, plan order, at report rates
+  std::vector<std::vector<RecordedSample>> samples;   // per plan segment
+  std::vector<std::vector<EncoderAtTime>> encoder;    // per plan segment
 };
+
+/// The statistics of every segment of a recording at the given rates (one per plan segment).
+std::vector<SegmentStatistics> statistics_at(const TestPlan& plan, const Recording& recording,
+                                             const std::vector<double>& rates_radps);
+/// What calibrate() rebuilds the recording's statistics with (holds a reference: the recording
+/// must outlive it).
+StatisticsAtRates statistics_source(const TestPlan& plan, const Recording& recording);
 
 /// Largest recording read_recording() accepts (512 MiB: a 150 s recording at 2000 samples/s is
 /// about 45 MB).

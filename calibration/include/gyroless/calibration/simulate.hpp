@@ -11,6 +11,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,9 @@ struct TableTruth {
   Vec3 vibration_factor{Vec3::Ones()};       // true n_j omega_j / nominal
   std::vector<Mat3> mount_rotation;          // true table_from_cluster per plan mount
   std::vector<Vec3> mount_offset_m;          // true F0 offset from the axis, table frame
+  /// True F0 -> Fj spacings D_j (the lever arms; each V_j vibrates about D_j / 2); nullopt:
+  /// the plan's geometry.
+  std::optional<Vec3> spacing_m;
   double noise_mps2{0.49033};
 };
 
@@ -31,6 +35,10 @@ struct TruthOptions {
   double mount_sigma_rad{0.005};      // true mount = nominal * small rotation (each axis)
   double offset_sigma_m{0.003};       // true offset = plan offset + N(0, sigma^2) in x, y
   double vibration_sigma{0.0};        // k_j = 1 + N(0, sigma^2)
+  /// F0's misalignment (rad, about x, y, z): S_F0 = S_F0 * exp([m]x), so F0 is not symmetric.
+  Vec3 f0_misalignment_rad{Vec3::Zero()};
+  /// True spacing = plan spacing + this (m, per axis): a lever arm that is not as drawn.
+  Vec3 spacing_error_m{Vec3::Zero()};
 };
 
 /// S_i and b_i come from sim::draw_cluster_errors(model, cluster plan.cluster_id, seed, trial),
@@ -77,6 +85,11 @@ std::string simulate_recording(const TestPlan& plan, const TableTruth& truth,
 /// studies; the same numbers read_recording() builds from simulate_recording()'s text).
 std::vector<SegmentStatistics> simulate_statistics(const TestPlan& plan, const TableTruth& truth,
                                                    const TableSimOptions& options);
+
+/// Simulates once (without saturated samples) and keeps the samples, so that the statistics can
+/// be rebuilt at any rates: what calibrate() is given to fit the table rates from the data.
+StatisticsAtRates simulated_statistics_source(const TestPlan& plan, const TableTruth& truth,
+                                              const TableSimOptions& options);
 
 /// The truth as TOML (what `gyroless-cal simulate` writes next to the recording).
 std::string format_truth(const TableTruth& truth, const TestPlan& plan);
