@@ -46,6 +46,55 @@ TEST(Statistics, MlWithWhiteNoiseReachesTheCramerRaoBound) {
   }
 }
 
+TEST(Statistics, FixedOnlyReachesTheBoundOfTheFourFixedSensors) {
+  // Fixed-only is ML on the 12 fixed channels: its RMS error must sit on the Cramer-Rao bound
+  // of those channels (the vibrating ones excluded) on every component of w (up to the global
+  // sign, which these channels cannot see) and of alpha. The eigenvector form alone is at
+  // 1.1-1.4x (1.4x on the spin axis of the rocket: it ignores that every entry of M shares
+  // F0's noise). States: slow, the spinning rocket, a tumble; 50 mg and 5 mg.
+  const ClusterGeometry g;
+  const std::uint32_t vibrating = ((1u << 9) - 1u) << 12;
+  struct State {
+    const char* name;
+    Vec3 w, alpha;
+  };
+  const State states[] = {{"slow", Vec3(10.0, -7.0, 5.0), Vec3(-20.0, 30.0, 10.0)},
+                          {"spinning", kW, kAlpha},
+                          {"tumbling", Vec3(20.0, -30.0, 25.0), Vec3(300.0, -200.0, 150.0)}};
+  std::mt19937_64 rng(515);
+  const int n = 5000;
+  for (const double noise : {0.49033, 0.049033}) {
+    EstimatorOptions o;
+    o.sensor.noise_mps2 = noise;
+    o.sensor.scale_sigma = 0.0;
+    o.sensor.cross_axis_sigma = 0.0;
+    for (const State& st : states) {
+      Vec6 sq = Vec6::Zero();
+      for (int i = 0; i < n; ++i) {
+        ClusterSample s = exact_sample(g, i / 2000.0, kF0, st.w, st.alpha);
+        test::add_white_noise(s.y, rng, noise);
+        Estimate e = estimate_fixed_only(g, s, o, nullptr);
+        ASSERT_TRUE(e.usable()) << st.name << ": " << describe_flags(e.flags);
+        ASSERT_TRUE(e.flags & kFlagSignAmbiguous);
+        if (e.w.dot(st.w) < 0.0) e.w = -e.w;
+        Vec6 err;
+        err << e.w - st.w, e.alpha - st.alpha;
+        sq += err.cwiseAbs2();
+      }
+      // The fixed sensors' bound does not depend on the vibration phase.
+      const Vec6 crb =
+          cramer_rao_bound(g, Vec3::Zero(), kF0, st.w, st.alpha, o.sensor, false, vibrating).diagonal();
+      for (int c = 0; c < 6; ++c) {
+        const double ratio = std::sqrt(sq[c] / n / crb[c]);
+        // Sampling error of the ratio 1/sqrt(2n) = 1 %: 1.05 is 5 of them above the bound,
+        // and an estimator cannot be below it by more than its sampling error.
+        EXPECT_LT(ratio, 1.05) << st.name << " at " << noise << " m/s^2, component " << c;
+        EXPECT_GT(ratio, 0.95) << st.name << " at " << noise << " m/s^2, component " << c;
+      }
+    }
+  }
+}
+
 TEST(Statistics, ReportedCovarianceIsCalibratedForEveryMethod) {
   // Normalised errors e / sigma must have unit spread: covariance reports are not decoration.
   ClusterGeometry g;  // paper cube, samples at omega t = k pi
