@@ -183,6 +183,7 @@ Recording read_recording_text(const std::string& text, const std::string& name,
   };
   std::vector<Undecoded> undecoded;
   can::Sample sample;
+  std::uint64_t last_accepted_us = 0;  // extended sensor clock of the last accepted sample
   while (true) {
     const auto st = reader.next(record, error);
     if (st == can::CandumpReader::Status::kEnd) break;
@@ -214,6 +215,7 @@ Recording read_recording_text(const std::string& text, const std::string& name,
     const can::IntakeResult res = intake.push(f, sample);
     if (res.disposition == can::Disposition::kSample) {
       ++rep.accepted;
+      last_accepted_us = sample.timestamp_us;
       if ((rep.accepted & 63u) == 1u)
         clock_offsets.push_back(static_cast<std::int64_t>(record.timestamp_us) -
                                 static_cast<std::int64_t>(sample.timestamp_us));
@@ -227,11 +229,18 @@ Recording read_recording_text(const std::string& text, const std::string& name,
     } else if (res.disposition == can::Disposition::kRejected) {
       ++rep.rejected;
       if (first_rejected_line == 0) first_rejected_line = reader.line();
-      // Find the segment from the frame's own time stamp (raw 32-bit clock) when it decodes.
+      // Find the segment from the frame's own time stamp when it decodes: its raw 32-bit
+      // clock, extended like the accepted frames' (the nearest value to the last accepted
+      // sample's extended time), so that a segment after or across a wrap is found.
       can::SamplePayload p;
       if (f.fd && f.len == can::kPayloadSize &&
           can::decode_sample_payload(plan.cluster_id, f.payload(), p) == can::Reject::kNone) {
-        const auto seg = segment_at(static_cast<double>(p.timestamp_us) * 1e-6);
+        const auto delta = static_cast<std::int32_t>(
+            static_cast<std::uint32_t>(p.timestamp_us - static_cast<std::uint32_t>(last_accepted_us)));
+        const std::int64_t extended = rep.accepted == 0
+                                          ? static_cast<std::int64_t>(p.timestamp_us)
+                                          : static_cast<std::int64_t>(last_accepted_us) + delta;
+        const auto seg = segment_at(static_cast<double>(extended) * 1e-6);
         if (seg) {
           SegmentReport& sr = rep.segments[*seg];
           ++sr.rejected;

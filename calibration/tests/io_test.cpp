@@ -7,9 +7,11 @@
 #include "gyroless/calibration/sha256.hpp"
 #include "gyroless/calibration/simulate.hpp"
 #include "gyroless/can/candump.hpp"
+#include "gyroless/can/sample.hpp"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <sstream>
@@ -283,6 +285,65 @@ TEST(Recording, ASegmentWithFivePercentCorruptFramesIsAnErrorNamingIt) {
       EXPECT_TRUE(named);
     }
   }
+}
+
+TEST(Recording, PlanTimesContinueAcrossAWrapOfTheSensorClock) {
+  // The sensor's 32-bit microsecond clock wraps in the middle of segment 3: every sample
+  // frame's stamp (and its log line time) is shifted by 2^32 us - t_wrap, and the plan's times
+  // are written on the extended clock (the same shift, no modulo). Every segment must get the
+  // samples it gets unshifted, and a frame rejected after the wrap (a counter jump with a valid
+  // CRC) must be counted in its own segment from its own raw stamp.
+  const Sim s = simulate();
+  const std::size_t straddling = 3, late = 6;
+  const double t_wrap = 0.5 * (s.plan.segments[straddling].start_s + s.plan.segments[straddling].end_s);
+  const std::uint64_t shift_us = (std::uint64_t{1} << 32) - static_cast<std::uint64_t>(std::llround(t_wrap * 1e6));
+  const PlanSegment& late_seg = s.plan.segments[late];
+  std::string shifted;
+  bool inserted = false;
+  std::size_t pos = 0;
+  char buf[can::kMaxCandumpLine];
+  while (pos < s.log.size()) {
+    const std::size_t end = std::min(s.log.find('\n', pos), s.log.size());
+    can::LogRecord rec;
+    ASSERT_EQ(can::parse_candump_line(std::string_view(s.log).substr(pos, end - pos), rec),
+              can::LogError::kNone);
+    pos = end + 1;
+    can::SamplePayload p;
+    ASSERT_EQ(can::decode_sample_payload(s.plan.cluster_id, rec.frame.payload(), p), can::Reject::kNone);
+    const double t = static_cast<double>(p.timestamp_us) * 1e-6;
+    p.timestamp_us = static_cast<std::uint32_t>((p.timestamp_us + shift_us) & 0xFFFFFFFFu);
+    rec.timestamp_us += shift_us;
+    rec.frame = can::make_sample_frame(s.plan.cluster_id, p);
+    shifted.append(buf, can::format_candump_line(rec, buf));
+    shifted += '\n';
+    if (!inserted && t > 0.5 * (late_seg.start_s + late_seg.end_s)) {
+      p.counter = static_cast<std::uint16_t>(p.counter + 1000);  // valid CRC, out of sequence
+      rec.frame = can::make_sample_frame(s.plan.cluster_id, p);
+      shifted.append(buf, can::format_candump_line(rec, buf));
+      shifted += '\n';
+      inserted = true;
+    }
+  }
+  ASSERT_TRUE(inserted);
+  TestPlan plan = s.plan;
+  for (PlanSegment& seg : plan.segments) {
+    seg.start_s += static_cast<double>(shift_us) * 1e-6;
+    seg.end_s += static_cast<double>(shift_us) * 1e-6;
+  }
+  const double wrap_s = static_cast<double>(std::uint64_t{1} << 32) * 1e-6;
+  ASSERT_LT(plan.segments[straddling].start_s, wrap_s);
+  ASSERT_GT(plan.segments[straddling].end_s, wrap_s);
+  const Recording ref = read_recording_text(s.log, "table.log", s.plan);
+  const Recording rec = read_recording_text(shifted, "table.log", plan);
+  ASSERT_EQ(rec.report.segments.size(), ref.report.segments.size());
+  for (std::size_t k = 0; k < ref.report.segments.size(); ++k) {
+    // A sample exactly on a segment's edge may fall either side once the times are ~4295 s
+    // (the double's last bit): one sample either way, no more.
+    EXPECT_LE(std::abs(static_cast<long>(rec.report.segments[k].samples) -
+                       static_cast<long>(ref.report.segments[k].samples)), 1) << "segment " << k;
+    EXPECT_EQ(rec.report.segments[k].rejected, k == late ? 1u : 0u) << "segment " << k;
+  }
+  EXPECT_EQ(rec.report.rejected, 1u);
 }
 
 TEST(Recording, TheEncoderRateIsAMeasurementAndTheDataAgree) {
