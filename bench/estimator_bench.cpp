@@ -2,6 +2,7 @@
 // Budget (issue 2): the paper's 500 clusters at 2000 samples/s on one core = 1 us per
 // cluster-sample for GLS. Compare figures as ratios: the machines are shared and noisy.
 #include "gyroless/estimator/estimator.hpp"
+#include "gyroless/estimator/filter.hpp"
 #include "gyroless/estimator/fusion.hpp"
 
 #include <benchmark/benchmark.h>
@@ -91,6 +92,34 @@ void BM_Fusion(benchmark::State& state) {
 BENCHMARK(BM_Fusion)->ArgsProduct({{1, 10, 100, 500},
                                    {static_cast<int>(FusionMethod::kMean),
                                     static_cast<int>(FusionMethod::kInformation)}});
+
+// The forward motion-model filter (docs/estimators.md, "Filter"), per sample set: one update
+// per fused estimate whatever the cluster count. Compare with BM_Estimator's GLS (one
+// cluster-sample) as a ratio. The inputs are GLS estimates of the same pool.
+void BM_ForwardFilter(benchmark::State& state) {
+  const ClusterGeometry g;
+  const auto samples = make_samples(g, 4096, 1.0 / 2000.0);
+  const EstimatorOptions o;
+  std::vector<Estimate> in;
+  for (const ClusterSample& s : samples) in.push_back(estimate_ml(g, s, o, true, nullptr));
+  FilterOptions f;
+  f.mode = FilterMode::kForward;
+  RateFilter filter(f);
+  std::size_t i = 0;
+  double t0 = 0.0;
+  for (auto _ : state) {
+    Estimate e = in[i];
+    e.t += t0;  // time keeps advancing across laps of the pool
+    FilteredEstimate out = filter.update(e);
+    benchmark::DoNotOptimize(out);
+    if (++i == in.size()) {
+      i = 0;
+      t0 += in.back().t + 1.0 / 2000.0;
+    }
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+}
+BENCHMARK(BM_ForwardFilter);
 
 }  // namespace
 

@@ -8,7 +8,7 @@
 namespace gyroless {
 
 std::string describe_flags(std::uint32_t flags) {
-  static constexpr std::array<std::pair<std::uint32_t, const char*>, 12> names{{
+  static constexpr std::array<std::pair<std::uint32_t, const char*>, 13> names{{
       {kFlagSignAmbiguous, "sign-ambiguous"},
       {kFlagSignFromHint, "sign-from-hint"},
       {kFlagOffPhaseLock, "off-phase-lock"},
@@ -21,6 +21,7 @@ std::string describe_flags(std::uint32_t flags) {
       {kFlagOutlierRejected, "outlier-rejected"},
       {kFlagPoorFit, "poor-fit"},
       {kFlagSensorIsolated, "sensor-isolated"},
+      {kFlagFilterReset, "filter-reset"},
   }};
   std::string out;
   for (const auto& [bit, name] : names) {

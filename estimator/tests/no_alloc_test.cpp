@@ -1,6 +1,7 @@
 // The per-sample path must not allocate: replace the global allocator with a counting one and
 // run every estimator and the fuser in steady state.
 #include "gyroless/estimator/estimator.hpp"
+#include "gyroless/estimator/filter.hpp"
 #include "gyroless/estimator/fusion.hpp"
 #include "test_support.hpp"
 
@@ -71,6 +72,33 @@ TEST(NoAllocation, FdirDoesNotAllocateWhileItDetectsIsolatesAndReadmits) {
     EXPECT_TRUE(isolated) << to_string(m);
     EXPECT_GE(events, 4u) << to_string(m);  // isolated, stuck, status on / off (at least)
   }
+}
+
+TEST(NoAllocation, TheForwardFilterDoesNotAllocate) {
+  // Through its paths: start, steady updates, an opened step (a jump), a sign-ambiguous
+  // estimate, an invalid one, a long gap (restart) and a sign restart.
+  FilterOptions f;
+  f.mode = FilterMode::kForward;
+  RateFilter filter(f);
+  std::vector<Estimate> in;
+  for (int k = 0; k < 200; ++k) {
+    Estimate e;
+    e.t = k / 2000.0 + (k >= 150 ? 0.1 : 0.0);
+    e.w = Vec3(94.0 + (k >= 60 ? 5.0 : 0.0), 1.0, -1.0);
+    e.alpha = Vec3(0.0, 10.0, 0.0);
+    e.cov = Mat6::Identity() * 1e-4;
+    e.cov.bottomRightCorner<3, 3>() = Mat3::Identity() * 50.0;
+    e.quality = Quality::kGood;
+    if (k == 80) e.flags = kFlagSignAmbiguous, e.w = -e.w;
+    if (k == 90) e.quality = Quality::kInvalid;
+    if (k >= 170) e.w = -e.w;
+    in.push_back(e);
+  }
+  int resets = 0;
+  const long before = ::gyroless::test::allocation_count();
+  for (const Estimate& e : in) resets += (filter.update(e).estimate.flags & kFlagFilterReset) != 0;
+  EXPECT_EQ(::gyroless::test::allocation_count() - before, 0);
+  EXPECT_EQ(resets, 3);  // the start, the gap, the sign
 }
 
 }  // namespace

@@ -24,6 +24,8 @@ enum EstimateFlag : std::uint32_t {
   kFlagPoorFit = 1u << 10,        // chi^2 of the fit far above its degrees of freedom
   kFlagSensorIsolated = 1u << 11, // a sensor (triad or axis) of a contributing cluster was
                                   // excluded from this estimate (FDIR, the frame's status bits)
+  kFlagFilterReset = 1u << 12,    // the motion-model filter started again at this estimate (its
+                                  // first, after a long gap, or its rate's sign was wrong)
 };
 
 enum class Quality : std::uint8_t {

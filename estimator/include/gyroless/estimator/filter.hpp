@@ -1,0 +1,136 @@
+// Motion-model filtering of the body's rate over time (docs/estimators.md, "Filter").
+//
+// Every per-sample estimate (one cluster, or the fusion of several) is optimal for its sample
+// alone; the body's motion is smooth, so a recursive filter over the state
+//   x = (phi, w, alpha, j)   roll angle (rad), rate (rad/s), angular acceleration (rad/s^2),
+//                            angular jerk (rad/s^3), body axes, 10 states,
+// driven by white angular snap (the jerk is a random walk) and fed with each estimate and its
+// covariance as a measurement of (w, alpha), carries the information of many samples into each
+// output. RateFilter is the causal (forward) filter: one output per input, usable live.
+// RtsSmoother runs the same filter forward over a whole recording, keeps every step and runs
+// the Rauch-Tung-Striebel backward pass (post-flight analysis, replay only).
+//
+// RateFilter::update() allocates nothing and throws nothing.
+#pragma once
+
+#include "gyroless/estimator/estimate.hpp"
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <optional>
+#include <string_view>
+#include <vector>
+
+namespace gyroless {
+
+enum class FilterMode { kOff, kForward, kSmoother };
+std::optional<FilterMode> parse_filter_mode(std::string_view name) noexcept;  // "off", ...
+const char* to_string(FilterMode m) noexcept;
+
+struct FilterOptions {
+  FilterMode mode{FilterMode::kOff};
+  /// The process noise, from the vehicle: coning of angular-jerk amplitude `jerk_radps3` at up
+  /// to `bandwidth_hz`. The jerk is a random walk of snap spectral density
+  ///   q = jerk^2 * 2 pi bandwidth   (rad^2/s^7),
+  /// which lets it change by its own amplitude within one period of the fastest mode.
+  double jerk_radps3{1e4};
+  double bandwidth_hz{10.0};
+  /// Innovation consistency: an innovation whose squared Mahalanobis distance (6 degrees of
+  /// freedom) exceeds the chi^2 point of this probability says the motion left the model (a
+  /// spin-up, a kick): the process noise of that step is opened until the innovation is
+  /// consistent again.
+  double innovation_false_alarm{1e-4};
+  /// A gap between usable estimates longer than this restarts the filter (the prediction's
+  /// uncertainty is then larger than one measurement's anyway). The roll angle continues.
+  double reset_gap_s{0.05};
+};
+
+/// The filter's output for one input estimate.
+struct FilteredEstimate {
+  Estimate estimate;        // w, alpha and their covariance from the filter; the input's flags
+                            // (| kFlagFilterReset); the input itself where it was not usable
+  double roll_rad{0.0};     // integrated roll angle since start or reset_roll() (rad)
+  double roll_sigma_rad{0.0};
+  double inflation{1.0};    // factor the process noise of this step was opened by (1: none)
+};
+
+/// The causal filter.
+class RateFilter {
+ public:
+  using Vec10 = Eigen::Matrix<double, 10, 1>;
+  using Mat10 = Eigen::Matrix<double, 10, 10>;
+
+  explicit RateFilter(const FilterOptions& options) noexcept;
+
+  /// One estimate in, one out. An unusable estimate is not fused: the output is the input
+  /// unchanged (the state is predicted across it at the next usable one). Estimates must come
+  /// in time order; one whose time does not advance is returned unchanged and not fused.
+  FilteredEstimate update(const Estimate& measurement) noexcept;
+
+  /// Forget everything (the next usable estimate starts the filter and the roll angle at 0).
+  void reset() noexcept;
+  /// Roll angle 0 (exactly, sigma 0) from now on; the rate state is kept.
+  void reset_roll() noexcept;
+
+  bool initialised() const noexcept { return initialised_; }
+  const FilterOptions& options() const noexcept { return options_; }
+  /// The state after the last update and its covariance.
+  const Vec10& state() const noexcept { return x_; }
+  const Mat10& covariance() const noexcept { return p_; }
+
+  /// What one fused step was, for the smoother: the updated state and covariance, and the
+  /// transition that led to it (over dt, with snap density q, the opened one where the
+  /// innovation asked for it). The prediction is recomputed from these.
+  struct Step {
+    double t{0.0};
+    bool reset{false};  // the filter (re)started here: no transition from the previous step
+    double dt{0.0};
+    double q{0.0};
+    Vec10 x{Vec10::Zero()};
+    Mat10 p{Mat10::Zero()};
+  };
+  /// The last fused step (valid after an update() that fused).
+  const Step& last_step() const noexcept { return step_; }
+  bool last_fused() const noexcept { return fused_; }
+
+  /// The transition over dt and its process noise (white snap of density q), exposed for the
+  /// tests and the docs' derivation.
+  static Mat10 transition(double dt) noexcept;
+  static Mat10 process_noise(double dt, double q) noexcept;
+
+ private:
+  void start(const Estimate& m, bool keep_roll) noexcept;
+  FilteredEstimate output(const Estimate& m, std::uint32_t extra_flags, double inflation) const noexcept;
+
+  FilterOptions options_;
+  double q_{0.0};              // snap spectral density
+  double nis_limit_{0.0};      // chi^2_6 point of innovation_false_alarm
+  bool initialised_{false};
+  double t_{0.0};
+  Vec10 x_{Vec10::Zero()};
+  Mat10 p_{Mat10::Zero()};
+  Step step_;
+  bool fused_{false};
+  double opening_{1.0};        // the last step's opening of the process noise
+};
+
+/// The fixed-interval smoother: feed every estimate of a recording with add(), then smooth().
+class RtsSmoother {
+ public:
+  explicit RtsSmoother(const FilterOptions& options);
+  /// Runs the forward filter on `measurement` and keeps the step (allocates).
+  void add(const Estimate& measurement);
+  /// The smoothed outputs, one per add() in order: the forward filter's flags, the smoothed
+  /// state and covariance where it fused, the input where it did not.
+  std::vector<FilteredEstimate> smooth() const;
+  std::size_t size() const noexcept { return outputs_.size(); }
+
+ private:
+  RateFilter filter_;
+  std::vector<FilteredEstimate> outputs_;  // the forward pass's outputs
+  std::vector<RateFilter::Step> steps_;    // one per fused output
+  std::vector<std::int64_t> step_of_;      // index into steps_ per output (-1: not fused)
+};
+
+}  // namespace gyroless
