@@ -439,12 +439,13 @@ struct Section {
 // The top-level tables the configuration understands, in parse order (not file order: [can]
 // comes before [[cluster]] because it holds the clusters' ADC defaults). Future tables
 // ([calibration]) are added here; anything not listed is reported as unknown.
-constexpr std::array<Section, 6> kSections = {{
+constexpr std::array<Section, 7> kSections = {{
     {"estimator", Shape::kTable, true, &parse_estimator},
     {"sensor", Shape::kTable, true, &parse_sensor},
     {"can", Shape::kTable, false, &parse_can},
     {"daemon", Shape::kTable, false, &parse_daemon},
     {"fdir", Shape::kTable, false, &parse_fdir},
+    {"filter", Shape::kTable, false, &parse_filter},
     {"cluster", Shape::kArrayOfTables, true, nullptr},
 }};
 

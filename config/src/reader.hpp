@@ -432,6 +432,7 @@ class TableReader {
 };
 
 /// Table parsers that live in files of their own.
-void parse_fdir(TableReader& r, Config& cfg);  // fdir.cpp
+void parse_fdir(TableReader& r, Config& cfg);    // fdir.cpp
+void parse_filter(TableReader& r, Config& cfg);  // filter.cpp
 
 }  // namespace gyroless::config_detail

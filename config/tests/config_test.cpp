@@ -674,6 +674,46 @@ TEST(Config, NamesTables) {
 namespace gyroless {
 namespace {
 
+TEST(ConfigFilter, OffByDefaultWithTheDocumentedValues) {
+  const Config c = parse_config(kValid, "config.toml");
+  const FilterOptions& f = c.filter;
+  EXPECT_EQ(f.mode, FilterMode::kOff);
+  EXPECT_DOUBLE_EQ(f.jerk_radps3, 1e4);
+  EXPECT_DOUBLE_EQ(f.bandwidth_hz, 10.0);
+  EXPECT_DOUBLE_EQ(f.innovation_false_alarm, 1e-4);
+  EXPECT_DOUBLE_EQ(f.reset_gap_s, 0.05);
+}
+
+TEST(ConfigFilter, EveryKeyIsRead) {
+  for (const auto& [name, mode] : {std::pair{"off", FilterMode::kOff},
+                                   std::pair{"forward", FilterMode::kForward},
+                                   std::pair{"smoother", FilterMode::kSmoother}}) {
+    const Config c = parse_config(std::string(kValid) + "\n[filter]\nmode = \"" + name +
+                                      "\"\njerk_radps3 = 2e4\nbandwidth_hz = 25\n"
+                                      "innovation_false_alarm = 1e-6\nreset_gap_s = 0.2\n",
+                                  "config.toml");
+    EXPECT_EQ(c.filter.mode, mode) << name;
+    EXPECT_DOUBLE_EQ(c.filter.jerk_radps3, 2e4);
+    EXPECT_DOUBLE_EQ(c.filter.bandwidth_hz, 25.0);
+    EXPECT_DOUBLE_EQ(c.filter.innovation_false_alarm, 1e-6);
+    EXPECT_DOUBLE_EQ(c.filter.reset_gap_s, 0.2);
+  }
+}
+
+TEST(ConfigFilter, BadValuesNameTheirLine) {
+  const std::string base = std::string(kValid) + "\n[filter]\n";  // [filter] on line 18
+  expect_single(diagnostics_of(base + "mode = \"kalman\"\n"), 19, "filter.mode",
+                "off, forward, smoother");
+  expect_single(diagnostics_of(base + "jerk_radps3 = 0\n"), 19, "filter.jerk_radps3", "rad/s^3");
+  expect_single(diagnostics_of(base + "bandwidth_hz = -1\n"), 19, "filter.bandwidth_hz", "Hz");
+  expect_single(diagnostics_of(base + "innovation_false_alarm = 0.5\n"), 19,
+                "filter.innovation_false_alarm", "0.1");
+  expect_single(diagnostics_of(base + "reset_gap_s = 0\n"), 19, "filter.reset_gap_s", "s");
+  const auto unknown = diagnostics_of(base + "gap_s = 1\n");
+  ASSERT_EQ(unknown.size(), 1u);
+  EXPECT_NE(unknown[0].message.find("reset_gap_s"), std::string::npos) << unknown[0].to_string();
+}
+
 TEST(ConfigFdir, OnByDefaultWithTheDocumentedValues) {
   const Config c = parse_config(kValid, "config.toml");
   const FdirOptions& f = c.estimator.fdir;

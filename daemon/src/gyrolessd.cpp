@@ -197,6 +197,12 @@ int gyrolessd_main(int argc, char** argv) {
   for (const auto& w : config.warnings) log->warn("{}", w.to_string());
   log_config(*log, config);
 
+  if (replay_path.empty() && config.filter.mode == FilterMode::kSmoother) {
+    log->error("{}: [filter] mode = \"smoother\" needs the whole recording before its first "
+               "estimate: it runs with --replay only; live, use mode = \"forward\"",
+               config_path);
+    return kExitConfig;
+  }
   if (replay_path.empty()) {
     LiveOptions live;
     live.config_path = config_path;

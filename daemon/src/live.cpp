@@ -632,6 +632,11 @@ void Live::reload() {
          options_.config_path);
     return;
   }
+  if (next.filter.mode == FilterMode::kSmoother) {
+    log_.error("{}: [filter] mode = \"smoother\" runs with --replay only", options_.config_path);
+    fail("[filter] mode = \"smoother\" in " + options_.config_path + " (live: use \"forward\")");
+    return;
+  }
   for (const auto& w : next.warnings) log_.warn("{}", w.to_string());
   const bool same_ports = next.can.interfaces == config_.can.interfaces &&
                           next.can.output_iface() == config_.can.output_iface();

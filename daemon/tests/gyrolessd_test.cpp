@@ -486,6 +486,40 @@ TEST_F(Gyrolessd, LiveModeNamesAnInterfaceItCannotOpen) {
       << r.output;
 }
 
+TEST_F(Gyrolessd, TheSmootherIsRefusedLiveAndForACandumpOutput) {
+  // It needs the whole recording before its first estimate: live it is a configuration error
+  // (78, before any socket is opened), and a replay to a candump log cannot create its output.
+  write_config(test::two_cluster_toml("gls") + "\n[filter]\nmode = \"smoother\"\n");
+  const Result live = run_gyrolessd({"--config", config_.string()});
+  EXPECT_EQ(live.code, 78) << live.output;
+  EXPECT_NE(live.output.find("runs with --replay only"), std::string::npos) << live.output;
+  write_samples(exact_rows(load_config(config_), 4));
+  const fs::path log = dir_ / "out.log";
+  const Result replay = run_gyrolessd({"--config", config_.string(), "--replay",
+                                       samples_.string(), "--output", log.string()});
+  EXPECT_EQ(replay.code, 73) << replay.output;
+  EXPECT_NE(replay.output.find("writes RATES.csv only"), std::string::npos) << replay.output;
+  EXPECT_FALSE(fs::exists(log));
+  EXPECT_FALSE(fs::exists(fs::path(log.string() + ".partial")));
+}
+
+TEST_F(Gyrolessd, TheFilterAddsTheRollColumnsAndKeepsOneRowPerInstant) {
+  for (const char* mode : {"forward", "smoother"}) {
+    const Config cfg =
+        write_config(test::two_cluster_toml("gls") + "\n[filter]\nmode = \"" + mode + "\"\n");
+    write_samples(exact_rows(cfg, 40));
+    const Result r = run_replay();
+    ASSERT_EQ(r.code, 0) << mode << ": " << r.output;
+    std::ifstream in(rates_);
+    std::string header, line;
+    std::getline(in, header);
+    EXPECT_EQ(header, std::string(kRatesHeader) + ",roll,sigma_roll") << mode;
+    int rows = 0;
+    while (std::getline(in, line)) ++rows;
+    EXPECT_EQ(rows, 40) << mode;
+  }
+}
+
 TEST_F(Gyrolessd, LiveModeWithABadConfigExits78WithEveryDiagnostic) {
   std::ofstream(config_) << test::two_cluster_toml("gls")
                          << "\n[daemon]\nsched_fifo_priority = 100\nstats = 1\n";

@@ -63,6 +63,7 @@ Pipeline::Pipeline(const Config& config)
   last_present_ = std::make_unique<bool[]>(n);
   last_rejected_ = std::make_unique<bool[]>(n);
   events_.resize(std::max<std::size_t>(64, 8 * n));
+  if (config.filter.mode == FilterMode::kForward) filter_.emplace(config.filter);
 }
 
 Pipeline::~Pipeline() = default;
@@ -188,6 +189,13 @@ const Estimate* Pipeline::complete() noexcept {
   // their estimates from their samples: zero for the single-sample methods, the
   // cos^2-weighted window time for Merhav (docs/estimators.md).
   fused_.t = instant_t_ + (tagged > 0 ? tag_offset / static_cast<double>(tagged) : 0.0);
+  if (filter_) {
+    // The filter fuses the usable estimates and passes the others through unchanged; its
+    // rate is the next instant's hint, so the sign of an ambiguous sample follows it.
+    const FilteredEstimate f = filter_->update(fused_);
+    fused_ = f.estimate;
+    roll_ = RollAngle{f.roll_rad, f.roll_sigma_rad};
+  }
   for (std::size_t k = 0; k < m; ++k) {
     const std::size_t i = fuse_index_[k];
     last_rejected_[i] = fuse_rejected_[k];
@@ -216,6 +224,8 @@ void Pipeline::reset() noexcept {
   pending_ = false;
   have_last_ = false;
   have_hint_ = false;
+  if (filter_) filter_->reset();
+  roll_ = RollAngle{};
 }
 
 std::string describe_fdir_event(std::uint16_t cluster, const FdirEvent& e, bool* warning) {

@@ -34,7 +34,7 @@ std::string errno_text(int err) { return std::strerror(err); }
 
 }  // namespace
 
-std::size_t format_rates_row(const Estimate& e, std::span<char> out) noexcept {
+std::size_t format_rates_row(const Estimate& e, std::span<char> out, const double* roll) noexcept {
   if (out.size() < kMaxRatesRow) return 0;
   char* p = out.data();
   char* const end = out.data() + out.size();
@@ -49,9 +49,16 @@ std::size_t format_rates_row(const Estimate& e, std::span<char> out) noexcept {
     *p++ = ',';
     p = put_number(p, end, usable ? v : nan, false);
   }
-  const int n = std::snprintf(p, static_cast<std::size_t>(end - p), ",%d,%d,%u\n", e.clusters,
+  const int n = std::snprintf(p, static_cast<std::size_t>(end - p), ",%d,%d,%u", e.clusters,
                               static_cast<int>(e.quality), static_cast<unsigned>(e.flags));
   if (n > 0) p += n;
+  if (roll != nullptr) {
+    for (int k = 0; k < 2; ++k) {
+      *p++ = ',';
+      p = put_number(p, end, usable ? roll[k] : nan, false);
+    }
+  }
+  *p++ = '\n';
   return static_cast<std::size_t>(p - out.data());
 }
 
@@ -99,10 +106,11 @@ PartialOutputFile::~PartialOutputFile() {
   if (file_ != nullptr) std::fclose(file_);
 }
 
-bool RatesCsvWriter::write(const Estimate& e) noexcept {
+bool RatesCsvWriter::write(const Estimate& e, const double* roll) noexcept {
   if (failed() || stream() == nullptr) return false;
   char row[kMaxRatesRow];
-  const std::size_t n = format_rates_row(e, row);
+  const double none[2] = {std::nan(""), std::nan("")};
+  const std::size_t n = format_rates_row(e, row, roll_columns_ ? (roll ? roll : none) : nullptr);
   if (std::fwrite(row, 1, n, stream()) != n) {
     fail(errno);
     return false;

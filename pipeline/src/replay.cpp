@@ -61,14 +61,17 @@ class Output {
     if (path.extension() == ".log") {
       log_.emplace(path, config);
     } else {
-      csv_.emplace(path);
+      csv_.emplace(path, config.filter.mode != FilterMode::kOff);
     }
   }
   PartialOutputFile& file() noexcept {
     return log_ ? static_cast<PartialOutputFile&>(*log_) : static_cast<PartialOutputFile&>(*csv_);
   }
   CanLogWriter* log() noexcept { return log_ ? &*log_ : nullptr; }
-  bool write(const Estimate& e) noexcept { return log_ ? log_->write(e) : csv_->write(e); }
+  /// `roll`: {angle, sigma} of the filter (RATES.csv with the filter's columns only).
+  bool write(const Estimate& e, const double* roll = nullptr) noexcept {
+    return log_ ? log_->write(e) : csv_->write(e, roll);
+  }
   std::uint64_t rows() const noexcept { return log_ ? log_->rows() : csv_->rows(); }
 
  private:
@@ -138,6 +141,16 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
   fileio::register_input(samples);
 
   const bool candump = is_candump_log(samples);
+  const bool smoothing = config.filter.mode == FilterMode::kSmoother;
+  if (smoothing && output.extension() == ".log") {
+    return finish(ReplayStatus::kCannotCreateOutput,
+                  output.string() + ": [filter] mode = \"smoother\" writes RATES.csv only: its "
+                  "estimates exist only once the whole recording is read, so there is no bus "
+                  "timing to log them with (use mode = \"forward\" for a candump output)");
+  }
+  // The smoother's forward pass, kept for the backward one (replay.hpp: memory per instant).
+  std::optional<RtsSmoother> smoother;
+  if (smoothing) smoother.emplace(config.filter);
   std::optional<Output> writer;
   try {
     writer.emplace(config, output);
@@ -185,7 +198,14 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
           maybe_write_health(health, *log, *e, pipeline, csv_rows_seen, csv_bad, 0, {});
         }
       }
-      writer->write(*e);
+      if (smoother) {
+        smoother->add(*e);  // written after the backward pass
+      } else if (pipeline.filtering()) {
+        const double roll[2] = {pipeline.roll().rad, pipeline.roll().sigma_rad};
+        writer->write(*e, roll);
+      } else {
+        writer->write(*e);
+      }
     }
   };
 
@@ -307,6 +327,12 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
   }
 
   if (!writer->file().failed()) emit(pipeline.flush());
+  if (smoother) {
+    for (const FilteredEstimate& f : smoother->smooth()) {
+      const double roll[2] = {f.roll_rad, f.roll_sigma_rad};
+      if (!writer->write(f.estimate, roll)) break;
+    }
+  }
   result.outputs = writer->rows();
   if (CanLogWriter* log = writer->log()) {
     result.frames_written = log->frames();

@@ -200,9 +200,12 @@ TEST(Pipeline, FixedOnlyUsesThePreviousFusedRateAsTheHint) {
 }
 
 TEST(Pipeline, PushAndFlushDoNotAllocate) {
-  for (const char* method : {"gls", "ml", "closed-form", "fixed-only", "merhav"}) {
-    const Config cfg = config_for(method);
+  for (const char* method : {"gls", "ml", "closed-form", "fixed-only", "merhav", "gls+forward"}) {
+    const bool filtered = std::string(method) == "gls+forward";
+    Config cfg = config_for(filtered ? "gls" : method);
+    if (filtered) cfg.filter.mode = FilterMode::kForward;  // the motion-model filter too
     Pipeline p(cfg);
+    EXPECT_EQ(p.filtering(), filtered);
     const Motion m;
     std::vector<Channels> ya;
     std::vector<Channels> yb;
@@ -223,6 +226,57 @@ TEST(Pipeline, PushAndFlushDoNotAllocate) {
     EXPECT_EQ(after - before, 0) << method;
     EXPECT_EQ(emitted, 64u) << method;
   }
+}
+
+TEST(Pipeline, TheForwardFilterIsCausalAndOffChangesNothing) {
+  // mode = "off" gives the per-sample estimates exactly; "forward" gives the filter's, with the
+  // first flagged filter-reset, a roll angle that integrates p, and its output for the first
+  // instants the same whether or not later samples follow.
+  const Config off = config_for("gls");
+  Config fwd = off;
+  fwd.filter.mode = FilterMode::kForward;
+  const Motion m;
+  const auto run = [&](const Config& cfg, int n) {
+    Pipeline p(cfg);
+    std::vector<Estimate> out;
+    std::vector<double> roll;
+    for (int k = 0; k < n; ++k) {
+      for (const auto& c : cfg.clusters) {
+        if (const auto* e = p.push(c.id, sample_time(k), exact_sample(c, sample_time(k), m)).emitted) {
+          out.push_back(*e);
+          roll.push_back(p.roll().rad);
+        }
+      }
+    }
+    if (const auto* e = p.flush()) {
+      out.push_back(*e);
+      roll.push_back(p.roll().rad);
+    }
+    return std::pair{out, roll};
+  };
+  Config plain = off;
+  plain.filter = FilterOptions{};
+  const auto [a, ra] = run(off, 30);
+  const auto [b, rb] = run(plain, 30);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    EXPECT_EQ(a[k].w, b[k].w);
+    EXPECT_EQ(a[k].cov, b[k].cov);
+    EXPECT_TRUE(std::isnan(ra[k]));  // no filter, no roll angle
+  }
+  const auto [f30, r30] = run(fwd, 30);
+  const auto [f12, r12] = run(fwd, 12);
+  ASSERT_EQ(f30.size(), 30u);
+  EXPECT_TRUE(f30[0].flags & kFlagFilterReset);
+  for (std::size_t k = 1; k < f30.size(); ++k) EXPECT_FALSE(f30[k].flags & kFlagFilterReset) << k;
+  for (std::size_t k = 0; k + 1 < f12.size(); ++k) {  // (the last of f12 came from flush)
+    EXPECT_EQ(f12[k].w, f30[k].w) << k;
+    EXPECT_EQ(r12[k], r30[k]) << k;
+  }
+  // The samples hold w fixed while claiming alpha != 0 (not a consistent motion): the roll
+  // angle is p t to within what alpha_x could have added, alpha_x t^2 / 2.
+  const double t_end = f30.back().t;
+  EXPECT_NEAR(r30.back(), m.w.x() * t_end, 0.5 * std::abs(m.alpha.x()) * t_end * t_end);
 }
 
 TEST(Pipeline, PushWithAMeasuredPhaseUsesItInsteadOfTheConfiguredOne) {

@@ -13,6 +13,7 @@
 #include "gyroless/core/correction.hpp"
 #include "gyroless/core/mount.hpp"
 #include "gyroless/estimator/estimator.hpp"
+#include "gyroless/estimator/filter.hpp"
 #include "gyroless/estimator/fusion.hpp"
 
 #include <array>
@@ -114,6 +115,7 @@ struct Config {
   Method method{Method::kGLS};    // [estimator] method
   EstimatorOptions estimator;     // [estimator] limits + [sensor] uncertainties
   FusionOptions fusion;           // [estimator] fusion, outlier_chi2
+  FilterOptions filter;           // [filter] (optional: mode "off")
   CanConfig can;                  // [can] (optional: all defaults)
   DaemonConfig daemon;            // [daemon] (optional: all defaults)
   std::vector<ClusterConfig> clusters;  // in file order; at least one, ids unique

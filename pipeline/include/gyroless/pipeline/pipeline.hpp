@@ -19,13 +19,18 @@
 // frame (R^T w); there is none before the first usable estimate. The fused estimate carries the
 // instant's time (its first sample's t), shifted by the mean offset between the cluster
 // estimates' times and their samples' times: zero for the single-sample methods, the
-// cos^2-weighted window time for Merhav.
+// cos^2-weighted window time for Merhav. With [filter] mode = "forward" the fused estimate then
+// goes through the motion-model filter (gyroless::RateFilter): the emitted estimate, the hint
+// and roll() are the filter's. "smoother" is not run here (the replay runs it over the whole
+// recording).
 #pragma once
 
 #include "gyroless/config/config.hpp"
 #include "gyroless/estimator/estimator.hpp"
+#include "gyroless/estimator/filter.hpp"
 #include "gyroless/estimator/fusion.hpp"
 
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -52,6 +57,12 @@ struct ClusterCounters {
   std::uint64_t invalid{0};   // estimates the cluster estimator returned as unusable
   std::uint64_t rejected{0};  // usable estimates fusion rejected as outliers
   std::uint64_t missing{0};   // completed instants the cluster had no sample in
+};
+
+/// The integrated roll angle of the forward filter and its 1 sigma (rad); NaN without it.
+struct RollAngle {
+  double rad{std::nan("")};
+  double sigma_rad{std::nan("")};
 };
 
 /// Overall counters.
@@ -137,6 +148,11 @@ class Pipeline {
     return {events_.data(), n_events_};
   }
 
+  /// The forward filter runs ([filter] mode = "forward").
+  bool filtering() const noexcept { return filter_.has_value(); }
+  /// Its roll angle at the last emitted estimate (NaN when not filtering).
+  const RollAngle& roll() const noexcept { return roll_; }
+
   const PipelineCounters& counters() const noexcept { return counters_; }
   std::span<const ClusterCounters> cluster_counters() const noexcept { return cluster_counters_; }
 
@@ -173,6 +189,8 @@ class Pipeline {
   std::unique_ptr<bool[]> last_present_;
   std::unique_ptr<bool[]> last_rejected_;
   Estimate fused_;
+  std::optional<RateFilter> filter_;  // [filter] mode = "forward"
+  RollAngle roll_;
   Vec3 hint_body_{Vec3::Zero()};
   bool have_hint_{false};
 

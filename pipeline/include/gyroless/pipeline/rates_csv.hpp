@@ -30,9 +30,15 @@ inline constexpr std::string_view kRatesHeader =
 /// Longest row format_rates_row can produce, with the newline.
 inline constexpr std::size_t kMaxRatesRow = 1024;  // t "%.9f" alone may take ~320 bytes
 
+/// The two columns the motion-model filter adds ([filter] mode forward / smoother): the roll
+/// angle and its 1 sigma, rad.
+inline constexpr std::string_view kRatesRollColumns = ",roll,sigma_roll";
+
 /// Formats one RATES.csv row, newline included, into `out` (>= kMaxRatesRow bytes). Returns
-/// its length. Never allocates.
-std::size_t format_rates_row(const Estimate& e, std::span<char> out) noexcept;
+/// its length. Never allocates. With `roll` (rad, 1 sigma rad), the two filter columns follow
+/// the flags (nan on an invalid row).
+std::size_t format_rates_row(const Estimate& e, std::span<char> out,
+                             const double* roll = nullptr) noexcept;
 
 /// The output could not be created, written or renamed.
 class OutputError : public std::runtime_error {
@@ -92,15 +98,22 @@ class PartialOutputFile {
 class RatesCsvWriter : public PartialOutputFile {
  public:
   /// Creates "<final>.partial" with the RATES.csv header (see PartialOutputFile).
-  explicit RatesCsvWriter(std::filesystem::path final_path)
-      : PartialOutputFile(std::move(final_path), std::string(kRatesHeader) + "\n") {}
+  /// With `roll_columns`, the header and every row carry the filter's roll, sigma_roll.
+  explicit RatesCsvWriter(std::filesystem::path final_path, bool roll_columns = false)
+      : PartialOutputFile(std::move(final_path),
+                          std::string(kRatesHeader) +
+                              (roll_columns ? std::string(kRatesRollColumns) : std::string()) + "\n"),
+        roll_columns_(roll_columns) {}
 
   /// Appends one row. Returns false once a write has failed (see error()); never throws.
-  bool write(const Estimate& e) noexcept;
+  /// `roll` = {angle, sigma} (rad) is written when the writer has the roll columns.
+  bool write(const Estimate& e, const double* roll = nullptr) noexcept;
   std::uint64_t rows() const noexcept { return rows_; }
+  bool roll_columns() const noexcept { return roll_columns_; }
 
  private:
   std::uint64_t rows_{0};
+  bool roll_columns_{false};
 };
 
 }  // namespace gyroless

@@ -13,6 +13,12 @@
 // "file:line: reason" and skipped; every good row is still processed. The output is written to
 // "<output>.partial" and renamed to `output` only when the whole input was processed without
 // any error; otherwise it stays "<output>.partial".
+//
+// [filter] mode = "forward": the pipeline's filtered estimates, and RATES.csv gains the roll
+// and sigma_roll columns. "smoother": the fused estimates go through RtsSmoother's forward pass
+// as they come, and RATES.csv is written after its backward pass, at the end (about 0.9 kB of
+// memory per instant: 1.8 MB per second of a 2 kHz recording); a candump output is refused
+// (kCannotCreateOutput), as its frames would have no bus timing.
 #pragma once
 
 #include "gyroless/can/intake.hpp"

@@ -1,0 +1,27 @@
+// The [filter] table: the motion-model filter over the fused estimates (docs/configuration.md,
+// docs/estimators.md "7. The motion-model filter and smoother").
+#include "reader.hpp"
+
+namespace gyroless::config_detail {
+
+void parse_filter(TableReader& r, Config& cfg) {
+  FilterOptions& f = cfg.filter;
+  static constexpr std::array<std::string_view, 3> kNames = {"off", "forward", "smoother"};
+  static constexpr std::array<FilterMode, 3> kModes = {FilterMode::kOff, FilterMode::kForward,
+                                                       FilterMode::kSmoother};
+  if (auto m = r.enumeration("mode", Need::kOptional, kNames, kModes)) f.mode = *m;
+  if (auto v = r.real("jerk_radps3", Need::kOptional, within(1.0, 1e9, "rad/s^3"))) {
+    f.jerk_radps3 = *v;
+  }
+  if (auto v = r.real("bandwidth_hz", Need::kOptional, within(0.01, 1e4, "Hz"))) {
+    f.bandwidth_hz = *v;
+  }
+  if (auto v = r.real("innovation_false_alarm", Need::kOptional, within(1e-12, 0.1, ""))) {
+    f.innovation_false_alarm = *v;
+  }
+  if (auto v = r.real("reset_gap_s", Need::kOptional, within(1e-4, 60.0, "s"))) {
+    f.reset_gap_s = *v;
+  }
+}
+
+}  // namespace gyroless::config_detail
