@@ -108,7 +108,8 @@ std::string test_name(const ::testing::TestParamInfo<std::string>& info) {
 
 INSTANTIATE_TEST_SUITE_P(Methods, GoldenReplay,
                          ::testing::Values("rocket2.gls", "rocket2.ml", "rocket2.closed-form",
-                                           "rocket2.fixed-only"),
+                                           "rocket2.fixed-only", "rocket2.gls-forward",
+                                           "rocket2.gls-smoother"),
                          test_name);
 // Sensor faults (FDIR on): V1 stuck on the only cluster; F2.y biased on one of two, mean fusion.
 INSTANTIATE_TEST_SUITE_P(SensorFaults, GoldenReplay,
@@ -149,6 +150,55 @@ void expect_agrees_with_truth(const std::string& name, double fault_at, double i
 
 TEST(GoldenReplay, CommittedGlsOutputAgreesWithTheTruth) {
   expect_agrees_with_truth("rocket2.gls", 1e9, 1e9);
+}
+
+TEST(GoldenReplay, CommittedFilterOutputsAgreeWithTheTruthAndIntegrateTheRoll) {
+  // The forward filter and the smoother over the same samples: rates within 5 of their own
+  // sigmas of the truth at every row (the paper's static errors dominate there, so the filter
+  // cannot average them away: this checks honesty, not gain), and the roll angle within 5 of
+  // its sigma of the truth's trapezoidal integral of p from the first row.
+  expect_agrees_with_truth("rocket2.gls-forward", 1e9, 1e9);
+  expect_agrees_with_truth("rocket2.gls-smoother", 1e9, 1e9);
+  const Table truth = read_csv(golden_dir() / "rocket2.truth.csv");
+  for (const std::string name : {"rocket2.gls-forward", "rocket2.gls-smoother"}) {
+    const Table est = read_csv(golden_dir() / (name + ".rates.csv.chk"));
+    const int cr = column(est, "roll"), cs = column(est, "sigma_roll");
+    const int tt = column(truth, "t"), tp = column(truth, "p");
+    double phi = 0.0;
+    for (std::size_t r = 0; r < est.rows.size(); ++r) {
+      if (r > 0) {
+        const auto at = [&](std::size_t k, int c) {
+          return std::stod(truth.rows[k][static_cast<std::size_t>(c)]);
+        };
+        phi += 0.5 * (at(r, tp) + at(r - 1, tp)) * (at(r, tt) - at(r - 1, tt));
+      }
+      const double roll = std::stod(est.rows[r][static_cast<std::size_t>(cr)]);
+      const double sigma = std::stod(est.rows[r][static_cast<std::size_t>(cs)]);
+      EXPECT_LE(std::abs(roll - phi), 5.0 * sigma + 1e-9) << name << " line " << r + 2;
+    }
+  }
+}
+
+TEST(GoldenReplay, FilterOffIsTheOutputOfBeforeTheFilterBitForBit) {
+  // [filter] mode = "off" written out must give rocket2.gls's committed output, byte for byte.
+  const fs::path dir = fs::path(::testing::TempDir()) / "golden-filter-off";
+  fs::create_directories(dir);
+  {
+    std::ifstream in(golden_dir() / "rocket2.gls.toml");
+    std::ofstream cfg(dir / "config.toml");
+    cfg << in.rdbuf() << "\n[filter]\nmode = \"off\"\njerk_radps3 = 5e4\n";
+  }
+  const fs::path out = dir / "rates.csv";
+  const std::string cmd = std::string(GYROLESSD_PATH) + " --log-level warn --config " +
+                          (dir / "config.toml").string() + " --replay " +
+                          (golden_dir() / "rocket2.samples.csv").string() + " --output " +
+                          out.string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::ifstream got(out), want(golden_dir() / "rocket2.gls.rates.csv.chk");
+  std::stringstream g, w;
+  g << got.rdbuf();
+  w << want.rdbuf();
+  EXPECT_EQ(g.str(), w.str());
 }
 
 TEST(GoldenReplay, FdirOffReproducesTheOutputOfBeforeFdirBitForBit) {
