@@ -204,7 +204,8 @@ Reject decode_health(const Frame& f, Health& out) noexcept {
 }
 
 // ---------------------------------------------------------------------------------------------
-std::size_t RateOutput::encode(const Estimate& e, std::span<Frame> out) noexcept {
+std::size_t RateOutput::encode(const Estimate& e, std::span<Frame> out,
+                              const double* roll_rad) noexcept {
   if (out.size() < kMaxFrames) return 0;
   std::size_t n = 0;
   if (options_.send_canas && e.usable()) {
@@ -216,6 +217,11 @@ std::size_t RateOutput::encode(const Estimate& e, std::span<Frame> out) noexcept
       out[n++] = make_canas_float(ids[i], options_.node_id, message_codes_[i],
                                   to_f32(values[i] * kRadToDeg));
       message_codes_[i] = static_cast<std::uint8_t>(message_codes_[i] + 1u);
+    }
+    if (roll_rad != nullptr && std::isfinite(*roll_rad) && options_.canas.roll_angle != 0) {
+      out[n++] = make_canas_float(options_.canas.roll_angle, options_.node_id, roll_message_code_,
+                                  to_f32(*roll_rad * kRadToDeg));
+      roll_message_code_ = static_cast<std::uint8_t>(roll_message_code_ + 1u);
     }
   }
   if (options_.send_rate_state) {

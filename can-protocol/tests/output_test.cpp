@@ -102,9 +102,40 @@ TEST(RateOutput, SendsStandardRatesInDegreesAndCountsMessageCodes) {
   }
 }
 
+TEST(RateOutput, SendsTheFiltersRollAngleAsTheStandardBodyRollAngle) {
+  // CANaerospace 312 "body roll angle", deg, roll right +, with its own message code, after
+  // the six rate messages; only when given one; never for an invalid estimate.
+  RateOutputOptions o;
+  o.node_id = 3;
+  RateOutput out(o);
+  std::array<Frame, RateOutput::kMaxFrames> frames;
+  const Estimate e = good_estimate();
+  const double roll = 123.456;  // rad: many turns, not wrapped
+  for (int n = 0; n < 3; ++n) {
+    ASSERT_EQ(out.encode(e, frames, &roll), 8u);
+    CanasMessage m;
+    ASSERT_EQ(decode_canas_float(frames[6], m), Reject::kNone);
+    EXPECT_EQ(m.id, 312);
+    EXPECT_EQ(m.node_id, 3);
+    EXPECT_EQ(m.message_code, n);
+    EXPECT_EQ(be32(frames[6]), bits(static_cast<float>(roll * kDeg)));
+    RateState s;
+    EXPECT_EQ(decode_rate_state(frames[7], s), Reject::kNone);
+  }
+  EXPECT_EQ(out.encode(e, frames), 7u);  // no roll angle given: none sent
+  Estimate bad = e;
+  bad.quality = Quality::kInvalid;
+  EXPECT_EQ(out.encode(bad, frames, &roll), 1u);  // fail-silent
+  const double nan = std::nan("");
+  EXPECT_EQ(out.encode(e, frames, &nan), 7u);
+  o.canas.roll_angle = 0;  // switched off
+  RateOutput off(o);
+  EXPECT_EQ(off.encode(e, frames, &roll), 7u);
+}
+
 TEST(RateOutput, IsFailSilentOnCanAerospaceForInvalidEstimates) {
   RateOutput out(RateOutputOptions{});
-  std::array<Frame, 7> frames;
+  std::array<Frame, RateOutput::kMaxFrames> frames;
   Estimate e = good_estimate();
   e.quality = Quality::kInvalid;
   ASSERT_EQ(out.encode(e, frames), 1u);
@@ -123,9 +154,9 @@ TEST(RateOutput, OptionsAndCapacity) {
   RateOutputOptions o;
   o.canas.roll_accel = o.canas.pitch_accel = o.canas.yaw_accel = 0;
   RateOutput rates_only(o);
-  std::array<Frame, 7> frames;
+  std::array<Frame, RateOutput::kMaxFrames> frames;
   EXPECT_EQ(rates_only.encode(good_estimate(), frames), 4u);
-  EXPECT_EQ(rates_only.encode(good_estimate(), std::span<Frame>(frames.data(), 6)), 0u);
+  EXPECT_EQ(rates_only.encode(good_estimate(), std::span<Frame>(frames.data(), RateOutput::kMaxFrames - 1)), 0u);
   o.send_rate_state = false;
   o.send_canas = false;
   RateOutput none(o);

@@ -228,6 +228,31 @@ void parse_can(TableReader& r, Config& cfg) {
     }
   }
   if (auto v = r.boolean("rate_state", Need::kOptional)) c.output.send_rate_state = *v;
+  {
+    // The filter's roll angle: its own identifier too (checked also at its default, 312).
+    const auto v = r.integer("roll_angle_id", Need::kOptional, 0, can::kCanasMaxId);
+    if (v) c.output.canas.roll_angle = static_cast<std::uint16_t>(*v);
+    const auto ids = c.output.canas.in_order();
+    static constexpr std::array<const char*, 6> kUsers = {"rate_ids[0] (p)", "rate_ids[1] (q)",
+                                                          "rate_ids[2] (r)", "accel_ids[0] (pdot)",
+                                                          "accel_ids[1] (qdot)", "accel_ids[2] (rdot)"};
+    const std::uint16_t roll = c.output.canas.roll_angle;
+    for (std::size_t i = 0; i < 6 && roll != 0; ++i) {
+      if (ids[i] != roll) continue;
+      if (v) {
+        r.ctx().error(r.key_pos("roll_angle_id"), r.key_path("roll_angle_id"),
+                      "identifier " + std::to_string(roll) + " is already used by " + kUsers[i] +
+                          " (identifiers must be unique)");
+      } else {
+        const std::string key = i < 3 ? "rate_ids" : "accel_ids";
+        r.ctx().error(r.key_pos(key), r.key_path(key),
+                      "identifier " + std::to_string(roll) + " of " + kUsers[i] +
+                          " is the default roll_angle_id (the filter's roll angle): set "
+                          "roll_angle_id to another identifier, or 0");
+      }
+      break;
+    }
+  }
   if (auto v = r.real("health_period_s", Need::kOptional, positive())) c.health_period_s = *v;
   if (auto v = r.real("stale_timeout_s", Need::kOptional, positive())) c.stale_timeout_s = *v;
   // After the older keys, so that "allowed:" lists keep their order.

@@ -700,6 +700,18 @@ TEST(ConfigFilter, EveryKeyIsRead) {
   }
 }
 
+TEST(ConfigFilter, TheRollAngleHasItsOwnCanAerospaceIdentifier) {
+  EXPECT_EQ(parse_config(kValid, "config.toml").can.output.canas.roll_angle, 312);
+  EXPECT_EQ(parse_config(std::string(kValid) + "\n[can]\nroll_angle_id = 0\n", "config.toml")
+                .can.output.canas.roll_angle, 0);
+  const std::string base = std::string(kValid) + "\n[can]\n";  // [can] on line 18
+  expect_single(diagnostics_of(base + "roll_angle_id = 303\n"), 19, "can.roll_angle_id",
+                "already used by rate_ids[1] (q)");
+  expect_single(diagnostics_of(base + "rate_ids = [312, 303, 305]\n"), 19, "can.rate_ids",
+                "default roll_angle_id");
+  expect_single(diagnostics_of(base + "roll_angle_id = 2032\n"), 19, "can.roll_angle_id", "2031");
+}
+
 TEST(ConfigFilter, BadValuesNameTheirLine) {
   const std::string base = std::string(kValid) + "\n[filter]\n";  // [filter] on line 18
   expect_single(diagnostics_of(base + "mode = \"kalman\"\n"), 19, "filter.mode",

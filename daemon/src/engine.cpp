@@ -176,12 +176,21 @@ void Engine::estimated(const Estimate* e, double now, std::int64_t started_ns) n
     ++counters_.warming_up;
     return;
   }
-  if (const Estimate* out = averager_.add(*e)) publish(*out, now);
+  if (pipeline_.filtering() && e->usable()) {
+    roll_sum_ += pipeline_.roll().rad;
+    ++roll_count_;
+  }
+  if (const Estimate* out = averager_.add(*e)) {
+    const double roll = roll_count_ > 0 ? roll_sum_ / roll_count_ : std::nan("");
+    roll_sum_ = 0.0;
+    roll_count_ = 0;
+    publish(*out, now, pipeline_.filtering() ? &roll : nullptr);
+  }
 }
 
-void Engine::publish(const Estimate& e, double now) noexcept {
+void Engine::publish(const Estimate& e, double now, const double* roll_rad) noexcept {
   std::array<can::Frame, can::RateOutput::kMaxFrames> frames;
-  const std::size_t k = rates_.encode(e, frames);
+  const std::size_t k = rates_.encode(e, frames, roll_rad);
   sink_.begin_burst();
   for (std::size_t i = 0; i < k; ++i) sink_.send(frames[i]);
   ++counters_.published;

@@ -302,6 +302,37 @@ TEST_F(CandumpReplay, OutputLogDecodesToTheRates) {
     EXPECT_EQ(static_cast<double>(s.flags), f[15]);
     EXPECT_EQ(s.timestamp_us, static_cast<std::uint32_t>(std::llround(f[0] * 1e6)));
   }
+  EXPECT_EQ(canas.count(312), 0u) << "no roll angle without the filter";
+}
+
+TEST_F(CandumpReplay, WithTheForwardFilterTheRollAngleGoesOutAsCanAerospace312) {
+  std::ofstream(config_path_, std::ios::app) << "\n[filter]\nmode = \"forward\"\n";
+  const fs::path log = write("run.log", good_lines(40));
+  ASSERT_EQ(run(args(log, dir_ / "rates.csv")).code, 0);
+  const Result r = run(args(log, dir_ / "out.log"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto rows = lines_of(dir_ / "rates.csv");
+  ASSERT_EQ(rows.size(), 41u);
+  std::ifstream in(dir_ / "out.log");
+  can::CandumpReader reader(in, "out.log");
+  can::LogRecord rec;
+  std::string error;
+  std::vector<float> roll_deg;
+  while (reader.next(rec, error) == can::CandumpReader::Status::kRecord) {
+    can::CanasMessage msg;
+    if (!rec.frame.extended && can::decode_canas_float(rec.frame, msg) == can::Reject::kNone &&
+        msg.id == 312) {
+      EXPECT_EQ(msg.message_code, static_cast<std::uint8_t>(roll_deg.size()));
+      roll_deg.push_back(msg.value);
+    }
+  }
+  ASSERT_EQ(roll_deg.size(), 40u);
+  constexpr double kDeg = 180.0 / kPi;
+  for (std::size_t i = 0; i < roll_deg.size(); ++i) {
+    const auto f = fields_of(rows[i + 1]);  // ..., flags, roll, sigma_roll
+    ASSERT_EQ(f.size(), 18u);
+    EXPECT_NEAR(roll_deg[i], f[16] * kDeg, 1e-6 * (1.0 + std::abs(f[16] * kDeg))) << i;
+  }
 }
 
 }  // namespace

@@ -70,7 +70,7 @@ class Output {
   CanLogWriter* log() noexcept { return log_ ? &*log_ : nullptr; }
   /// `roll`: {angle, sigma} of the filter (RATES.csv with the filter's columns only).
   bool write(const Estimate& e, const double* roll = nullptr) noexcept {
-    return log_ ? log_->write(e) : csv_->write(e, roll);
+    return log_ ? log_->write(e, roll) : csv_->write(e, roll);
   }
   std::uint64_t rows() const noexcept { return log_ ? log_->rows() : csv_->rows(); }
 

@@ -37,6 +37,9 @@ struct CanasIds {
   std::array<std::uint16_t, 6> in_order() const noexcept {
     return {roll_rate, pitch_rate, yaw_rate, roll_accel, pitch_accel, yaw_accel};
   }
+  /// The roll angle of the motion-model filter (deg; CANaerospace "body roll angle", 312),
+  /// sent only when the daemon filters ([filter] mode = "forward").
+  std::uint16_t roll_angle{312};
 };
 
 struct CanasMessage {
@@ -160,19 +163,21 @@ struct RateOutputOptions {
   std::uint8_t clusters_configured{0}; // for the rate-state frame
 };
 
-/// Encodes the frames for each fused estimate: up to 6 CANaerospace messages (each with its
+/// Encodes the frames for each fused estimate: up to 7 CANaerospace messages (each with its
 /// own message code, +1 per message, wrapping at 256) and one rate-state frame (counter +1
 /// per frame). CANaerospace messages are fail-silent: an invalid estimate sends none of them,
 /// so that displays time out instead of showing a number that is not an estimate; the
 /// rate-state frame is always sent (its quality says invalid).
 class RateOutput {
  public:
-  static constexpr std::size_t kMaxFrames = 7;
+  static constexpr std::size_t kMaxFrames = 8;
   explicit RateOutput(const RateOutputOptions& options) noexcept : options_(options) {}
 
   /// Writes the frames into `out` (capacity >= kMaxFrames, else nothing is written) and
-  /// returns how many. Order: p, q, r, p', q', r' messages, then the rate-state frame.
-  std::size_t encode(const Estimate& e, std::span<Frame> out) noexcept;
+  /// returns how many. Order: p, q, r, p', q', r' messages, the roll-angle message (only with
+  /// `roll_rad`, the filter's roll angle, finite), then the rate-state frame.
+  std::size_t encode(const Estimate& e, std::span<Frame> out,
+                     const double* roll_rad = nullptr) noexcept;
 
   const RateOutputOptions& options() const noexcept { return options_; }
   std::uint16_t rate_state_counter() const noexcept { return rate_state_counter_; }
@@ -180,6 +185,7 @@ class RateOutput {
  private:
   RateOutputOptions options_;
   std::array<std::uint8_t, 6> message_codes_{};
+  std::uint8_t roll_message_code_{0};
   std::uint16_t rate_state_counter_{0};
 };
 

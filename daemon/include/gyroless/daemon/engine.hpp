@@ -130,7 +130,8 @@ class Engine {
   void assemble(const can::Sample& s, double now) noexcept;
   bool complete(double now) const noexcept;
   void estimated(const Estimate* e, double now, std::int64_t started_ns) noexcept;
-  void publish(const Estimate& e, double now) noexcept;
+  /// roll_rad: the filter's roll angle for the published estimate (nullptr without it).
+  void publish(const Estimate& e, double now, const double* roll_rad) noexcept;
   void update_stale(double now) noexcept;
   bool is_stale(std::size_t index, double now) const noexcept;
 
@@ -141,6 +142,10 @@ class Engine {
   can::SampleIntake intake_;
   Pipeline pipeline_;
   EstimateAverager averager_;
+  // The filter's roll angle over the averager's group: the mean over its usable estimates,
+  // as the averaged estimate's t is their mean time.
+  double roll_sum_{0.0};
+  int roll_count_{0};
   can::RateOutput rates_;
   can::HealthOutput health_out_;
   HealthTracker health_;

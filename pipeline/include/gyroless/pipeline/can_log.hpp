@@ -24,9 +24,10 @@ class CanLogWriter : public PartialOutputFile {
   /// output interface with its node id, identifiers and switches.
   CanLogWriter(std::filesystem::path final_path, const Config& config);
 
-  /// Writes the frames of one estimate (0 .. 7, none for an invalid estimate's CANaerospace
-  /// messages), time-stamped log_timestamp_us(e.t). Never allocates; false once a write failed.
-  bool write(const Estimate& e) noexcept;
+  /// Writes the frames of one estimate (0 .. 8, none for an invalid estimate's CANaerospace
+  /// messages), time-stamped log_timestamp_us(e.t); with `roll_rad` (the filter's roll angle)
+  /// also its CANaerospace message. Never allocates; false once a write failed.
+  bool write(const Estimate& e, const double* roll_rad = nullptr) noexcept;
 
   /// Whether a health frame is due at sample time t: at the first estimate, then on the grid
   /// t0 + k * health_period_s (PeriodGrid: computed, not accumulated).
