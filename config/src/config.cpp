@@ -408,6 +408,9 @@ bool parse_cluster(TableReader& r, ClusterConfig& c, const CanConfig& defaults) 
                     "must name a file (omit the key for no calibration)");
     } else {
       const std::filesystem::path p(*s);
+      const Pos at = r.key_pos("calibration");
+      c.calibration_line = at.line;
+      c.calibration_column = at.column;
       c.calibration_file =
           p.is_absolute() ? p : (std::filesystem::path(r.ctx().file()).parent_path() / p);
     }

@@ -18,7 +18,9 @@ std::vector<ConfigDiagnostic> apply_calibrations(Config& config) {
     if (c.calibration_file.empty()) continue;
     ConfigDiagnostic d;
     d.file = config.source;
-    d.line = c.line;
+    // Where the `calibration` key is: FILE:LINE:COLUMN (the [[cluster]] header if unknown).
+    d.line = c.calibration_line > 0 ? c.calibration_line : c.line;
+    d.column = c.calibration_line > 0 ? c.calibration_column : 0;
     d.key_path = "cluster[" + std::to_string(i) + "].calibration";
     if (struct stat info {}; ::stat(c.calibration_file.c_str(), &info) == 0) {
       if (const std::string why = fileio::permission_warning(info); !why.empty()) {

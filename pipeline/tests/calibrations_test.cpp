@@ -141,7 +141,10 @@ TEST(Calibrations, WrongFileIsRejectedAndTheConfigurationKept) {
   EXPECT_NE(msg.find("gyro.toml:"), std::string::npos) << msg;
   EXPECT_NE(msg.find("other.cal.toml"), std::string::npos) << msg;
   EXPECT_NE(msg.find("cluster 1"), std::string::npos) << msg;
-  EXPECT_EQ(problems[0].line, cfg.clusters[0].line);
+  // At the `calibration` key (FILE:LINE:COLUMN), not the [[cluster]] header.
+  EXPECT_EQ(problems[0].line, cfg.clusters[0].calibration_line);
+  EXPECT_GT(problems[0].line, cfg.clusters[0].line);
+  EXPECT_EQ(problems[0].column, 1);
   EXPECT_EQ(calibrated_clusters(cfg), 0u);
 
   // A missing file names itself too.

@@ -88,6 +88,8 @@ struct ClusterConfig {
   /// not given. load_config only resolves it; apply_calibrations (pipeline/calibrations.hpp)
   /// reads and checks the file and fills the two members below.
   std::filesystem::path calibration_file;
+  int calibration_line{0};    // where the `calibration` key is (for messages)
+  int calibration_column{0};
   /// From the calibration file: raw outputs -> corrected specific force (Pipeline applies it
   /// to every sample of this cluster), and the sensor uncertainty left after calibration,
   /// which this cluster's estimator assumes instead of Config::estimator.sensor. Empty when
