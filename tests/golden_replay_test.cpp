@@ -179,50 +179,41 @@ TEST(GoldenReplay, CommittedFilterOutputsAgreeWithTheTruthAndIntegrateTheRoll) {
   }
 }
 
-TEST(GoldenReplay, FilterOffIsTheOutputOfBeforeTheFilterBitForBit) {
-  // [filter] mode = "off" written out must give rocket2.gls's committed output, byte for byte.
-  const fs::path dir = fs::path(::testing::TempDir()) / "golden-filter-off";
+/// name.toml with `extra` appended must reproduce name's committed output byte for byte (the
+/// same text, not just within the tolerance above). `tag` names the temporary directory.
+void expect_reproduces_byte_for_byte(const std::string& name, const std::string& extra,
+                                     const std::string& tag) {
+  const fs::path dir = fs::path(::testing::TempDir()) / ("golden-" + tag + "-" + name);
   fs::create_directories(dir);
   {
-    std::ifstream in(golden_dir() / "rocket2.gls.toml");
+    std::ifstream in(golden_dir() / (name + ".toml"));
     std::ofstream cfg(dir / "config.toml");
-    cfg << in.rdbuf() << "\n[filter]\nmode = \"off\"\njerk_radps3 = 5e4\n";
+    cfg << in.rdbuf() << extra;
   }
   const fs::path out = dir / "rates.csv";
   const std::string cmd = std::string(GYROLESSD_PATH) + " --log-level warn --config " +
                           (dir / "config.toml").string() + " --replay " +
-                          (golden_dir() / "rocket2.samples.csv").string() + " --output " +
-                          out.string();
+                          (golden_dir() / (input_of(name) + ".samples.csv")).string() +
+                          " --output " + out.string();
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
-  std::ifstream got(out), want(golden_dir() / "rocket2.gls.rates.csv.chk");
+  std::ifstream got(out), want(golden_dir() / (name + ".rates.csv.chk"));
   std::stringstream g, w;
   g << got.rdbuf();
   w << want.rdbuf();
-  EXPECT_EQ(g.str(), w.str());
+  EXPECT_EQ(g.str(), w.str()) << name << " with" << extra;
+}
+
+TEST(GoldenReplay, FilterOffIsTheOutputOfBeforeTheFilterBitForBit) {
+  // [filter] mode = "off" written out must give rocket2.gls's committed output, byte for byte.
+  expect_reproduces_byte_for_byte("rocket2.gls", "\n[filter]\nmode = \"off\"\njerk_radps3 = 5e4\n",
+                                  "filter-off");
 }
 
 TEST(GoldenReplay, FdirOffReproducesTheOutputOfBeforeFdirBitForBit) {
   // rocket2's expected outputs were written before FDIR existed ([fdir] enabled = false must
-  // reproduce them exactly: same text, not just within the tolerance above).
+  // reproduce them exactly).
   for (const std::string name : {"rocket2.gls", "rocket2.ml"}) {
-    const fs::path dir = fs::path(::testing::TempDir()) / ("golden-fdir-off-" + name);
-    fs::create_directories(dir);
-    {
-      std::ifstream in(golden_dir() / (name + ".toml"));
-      std::ofstream cfg(dir / "config.toml");
-      cfg << in.rdbuf() << "\n[fdir]\nenabled = false\n";
-    }
-    const fs::path out = dir / "rates.csv";
-    const std::string cmd = std::string(GYROLESSD_PATH) + " --log-level warn --config " +
-                            (dir / "config.toml").string() + " --replay " +
-                            (golden_dir() / "rocket2.samples.csv").string() + " --output " +
-                            out.string();
-    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
-    std::ifstream got(out), want(golden_dir() / (name + ".rates.csv.chk"));
-    std::stringstream g, w;
-    g << got.rdbuf();
-    w << want.rdbuf();
-    EXPECT_EQ(g.str(), w.str()) << name;
+    expect_reproduces_byte_for_byte(name, "\n[fdir]\nenabled = false\n", "fdir-off");
   }
 }
 

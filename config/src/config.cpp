@@ -208,12 +208,13 @@ void parse_can(TableReader& r, Config& cfg) {
     c.output.canas.pitch_accel = static_cast<std::uint16_t>((*accels)[1]);
     c.output.canas.yaw_accel = static_cast<std::uint16_t>((*accels)[2]);
   }
+  // The six identifiers of CanasIds::in_order(), for messages.
+  static constexpr std::array<const char*, 6> kNames = {"rate_ids[0] (p)",  "rate_ids[1] (q)",
+                                                        "rate_ids[2] (r)",  "accel_ids[0] (pdot)",
+                                                        "accel_ids[1] (qdot)",
+                                                        "accel_ids[2] (rdot)"};
   {
     // The six identifiers (0 = off) must differ: one identifier, one quantity.
-    static constexpr std::array<const char*, 6> kNames = {"rate_ids[0] (p)",  "rate_ids[1] (q)",
-                                                          "rate_ids[2] (r)",  "accel_ids[0] (pdot)",
-                                                          "accel_ids[1] (qdot)",
-                                                          "accel_ids[2] (rdot)"};
     const auto ids = c.output.canas.in_order();
     for (std::size_t i = 0; i < 6; ++i) {
       if (ids[i] == 0) continue;
@@ -233,20 +234,17 @@ void parse_can(TableReader& r, Config& cfg) {
     const auto v = r.integer("roll_angle_id", Need::kOptional, 0, can::kCanasMaxId);
     if (v) c.output.canas.roll_angle = static_cast<std::uint16_t>(*v);
     const auto ids = c.output.canas.in_order();
-    static constexpr std::array<const char*, 6> kUsers = {"rate_ids[0] (p)", "rate_ids[1] (q)",
-                                                          "rate_ids[2] (r)", "accel_ids[0] (pdot)",
-                                                          "accel_ids[1] (qdot)", "accel_ids[2] (rdot)"};
     const std::uint16_t roll = c.output.canas.roll_angle;
     for (std::size_t i = 0; i < 6 && roll != 0; ++i) {
       if (ids[i] != roll) continue;
       if (v) {
         r.ctx().error(r.key_pos("roll_angle_id"), r.key_path("roll_angle_id"),
-                      "identifier " + std::to_string(roll) + " is already used by " + kUsers[i] +
+                      "identifier " + std::to_string(roll) + " is already used by " + kNames[i] +
                           " (identifiers must be unique)");
       } else {
         const std::string key = i < 3 ? "rate_ids" : "accel_ids";
         r.ctx().error(r.key_pos(key), r.key_path(key),
-                      "identifier " + std::to_string(roll) + " of " + kUsers[i] +
+                      "identifier " + std::to_string(roll) + " of " + kNames[i] +
                           " is the default roll_angle_id (the filter's roll angle): set "
                           "roll_angle_id to another identifier, or 0");
       }

@@ -6,10 +6,9 @@ namespace gyroless::config_detail {
 
 void parse_filter(TableReader& r, Config& cfg) {
   FilterOptions& f = cfg.filter;
-  static constexpr std::array<std::string_view, 3> kNames = {"off", "forward", "smoother"};
-  static constexpr std::array<FilterMode, 3> kModes = {FilterMode::kOff, FilterMode::kForward,
-                                                       FilterMode::kSmoother};
-  if (auto m = r.enumeration("mode", Need::kOptional, kNames, kModes)) f.mode = *m;
+  if (auto m = r.enumeration("mode", Need::kOptional, kFilterModeNames, kAllFilterModes)) {
+    f.mode = *m;
+  }
   if (auto v = r.real("jerk_radps3", Need::kOptional, within(1.0, 1e9, "rad/s^3"))) {
     f.jerk_radps3 = *v;
   }

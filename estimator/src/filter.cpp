@@ -69,18 +69,14 @@ void flip_sign(Vec6& z, Mat6& r) noexcept {
 }  // namespace
 
 std::optional<FilterMode> parse_filter_mode(std::string_view name) noexcept {
-  if (name == "off") return FilterMode::kOff;
-  if (name == "forward") return FilterMode::kForward;
-  if (name == "smoother") return FilterMode::kSmoother;
+  for (std::size_t i = 0; i < kAllFilterModes.size(); ++i)
+    if (kFilterModeNames[i] == name) return kAllFilterModes[i];
   return std::nullopt;
 }
 
 const char* to_string(FilterMode m) noexcept {
-  switch (m) {
-    case FilterMode::kOff: return "off";
-    case FilterMode::kForward: return "forward";
-    case FilterMode::kSmoother: return "smoother";
-  }
+  for (std::size_t i = 0; i < kAllFilterModes.size(); ++i)
+    if (kAllFilterModes[i] == m) return kFilterModeNames[i].data();  // literals: terminated
   return "?";
 }
 

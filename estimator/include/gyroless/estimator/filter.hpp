@@ -17,6 +17,7 @@
 
 #include <Eigen/Core>
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string_view>
@@ -25,6 +26,10 @@
 namespace gyroless {
 
 enum class FilterMode { kOff, kForward, kSmoother };
+/// Every mode and its configuration name (one table for config, logs and docs).
+inline constexpr std::array<FilterMode, 3> kAllFilterModes = {FilterMode::kOff, FilterMode::kForward,
+                                                              FilterMode::kSmoother};
+inline constexpr std::array<std::string_view, 3> kFilterModeNames = {"off", "forward", "smoother"};
 std::optional<FilterMode> parse_filter_mode(std::string_view name) noexcept;  // "off", ...
 const char* to_string(FilterMode m) noexcept;
 
