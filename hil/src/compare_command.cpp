@@ -9,6 +9,7 @@
 #include <spdlog/fmt/fmt.h>
 #include <spdlog/spdlog.h>
 
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <filesystem>
@@ -68,6 +69,69 @@ void write_atomically(const std::string& path, const std::string& text) {
   spdlog::info("compare: wrote {}", path);
 }
 
+/// One estimate stream: a RATES.csv read as it is, or a candump log's output frames decoded
+/// into RATES.csv text.
+struct Estimates {
+  std::ifstream file;
+  std::istringstream captured;
+  std::istream* in{nullptr};
+  bool capture_bad{false};  // the log had bad lines or frames
+};
+
+/// Decodes `e.file` when `path` is a candump log (its figures go into `bus` when non-null).
+/// Returns kExitOk, or kExitIo when reading failed.
+int decode_estimates(const std::string& path, std::uint8_t node_id, ErrorLog& log,
+                     std::vector<std::pair<std::string, std::string>>* bus, Estimates& e) {
+  e.in = &e.file;
+  if (!looks_like_candump(path)) return kExitOk;
+  CaptureSettings cs;
+  cs.node_id = node_id;
+  const CaptureResult cap = read_capture(e.file, path, cs, [&log](const std::string& m) { log(m); });
+  if (cap.read_error) return kExitIo;
+  e.capture_bad = cap.bad_lines + cap.bad_frames > 0;
+  spdlog::info("compare: {}: {} lines, {} rate-state, {} CANaerospace, {} health, {} other "
+               "frames; {} bad lines, {} bad frames",
+               path, cap.lines, cap.rate_state_frames, cap.canas_frames, cap.health_frames,
+               cap.other_frames, cap.bad_lines, cap.bad_frames);
+  if (cap.rate_state_frames == 0 && cap.canas_frames == 0)
+    spdlog::warn("compare: {} holds no output frame of node {}", path, node_id);
+  if (bus != nullptr) {
+    bus->emplace_back("estimates from",
+                      cap.used_rate_state
+                          ? fmt::format("{} rate-state frames", cap.rate_state_frames)
+                          : fmt::format("{} CANaerospace messages", cap.canas_frames));
+    if (cap.used_rate_state)
+      bus->emplace_back("rate-state frames lost (counter gaps) / out of order",
+                        fmt::format("{} / {}", cap.counter_gaps, cap.out_of_order));
+    bus->emplace_back("undecodable lines / output frames",
+                      fmt::format("{} / {}", cap.bad_lines, cap.bad_frames));
+    if (cap.last_health) {
+      const can::Health& h = *cap.last_health;
+      bus->emplace_back("daemon: frames received (last health frame)",
+                        std::to_string(h.frames_received));
+      bus->emplace_back("daemon: frames rejected", std::to_string(h.frames_rejected));
+      bus->emplace_back("daemon: samples missing", std::to_string(h.samples_missing));
+      bus->emplace_back("daemon: estimates published", std::to_string(h.estimates_published));
+    }
+  }
+  e.captured.str(cap.rates_csv);
+  e.in = &e.captured;
+  return kExitOk;
+}
+
+/// The estimates' matched rows (NaN for an unusable one), for the plots.
+MatchSink collect_rows(std::vector<MatchedRow>& rows) {
+  return [&rows](double t, std::span<const double> e, std::span<const double> tr, bool usable) {
+    MatchedRow m;
+    m.t = t;
+    for (std::size_t i = 0; i < kAxes; ++i) {
+      m.estimate[i] = usable ? e[i] : std::nan("");
+      m.truth[i] = tr[i];
+    }
+    rows.push_back(m);
+  };
+}
+
 std::string relative_to(const std::string& path, const std::string& dir) {
   std::error_code ec;
   const auto rel = std::filesystem::relative(path, dir.empty() ? "." : dir, ec);
@@ -82,24 +146,41 @@ const std::array<std::string_view, kAxes> kAxisTitles = {
 
 std::string write_rate_plots(const std::string& dir, std::span<const MatchedRow> rows,
                              const std::string& label, const std::string& report_dir,
-                             ReportExtras& extras) {
+                             ReportExtras& extras, std::span<const MatchedRow> baseline_rows) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return "cannot create " + dir + ": " + ec.message();
   const std::filesystem::path d(dir);
   const std::filesystem::path data = d / "estimate_vs_truth.dat";
+  const bool with_baseline = !baseline_rows.empty();
+  const std::string name = extras.side_by_side ? extras.side_by_side->label : "estimated";
+  const std::string base_name =
+      extras.side_by_side ? extras.side_by_side->baseline_label : "baseline";
   try {
     AtomicFile f(data);
-    std::string buf = "# t p q r pdot qdot rdot (estimate) p q r pdot qdot rdot (truth)\n";
+    std::string buf = "# t p q r pdot qdot rdot (estimate) p q r pdot qdot rdot (truth)";
+    buf += with_baseline ? " p q r pdot qdot rdot (baseline at the same t, nan where none) "
+                           "p q r pdot qdot rdot (estimate - truth) p q r pdot qdot rdot "
+                           "(baseline - truth)\n"
+                         : "\n";
+    std::size_t b = 0;  // both streams are in time order: walk the baseline along
+    const auto put = [&buf](double v) {
+      buf += ' ';
+      if (std::isfinite(v)) append_number(buf, v); else buf += "nan";
+    };
     for (const MatchedRow& m : rows) {
       append_number(buf, m.t);
-      for (double v : m.estimate) {
-        buf += ' ';
-        if (std::isfinite(v)) append_number(buf, v); else buf += "nan";
-      }
-      for (double v : m.truth) {
-        buf += ' ';
-        append_number(buf, v);
+      for (double v : m.estimate) put(v);
+      for (double v : m.truth) put(v);
+      if (with_baseline) {
+        while (b < baseline_rows.size() && baseline_rows[b].t < m.t - 1e-9) ++b;
+        const bool same = b < baseline_rows.size() && std::abs(baseline_rows[b].t - m.t) <= 1e-9;
+        std::array<double, kAxes> base;
+        for (std::size_t i = 0; i < kAxes; ++i)
+          base[i] = same ? baseline_rows[b].estimate[i] : std::nan("");
+        for (double v : base) put(v);
+        for (std::size_t i = 0; i < kAxes; ++i) put(m.estimate[i] - m.truth[i]);
+        for (std::size_t i = 0; i < kAxes; ++i) put(base[i] - m.truth[i]);
       }
       buf += '\n';
       if (buf.size() > (1u << 16)) {
@@ -116,18 +197,42 @@ std::string write_rate_plots(const std::string& dir, std::span<const MatchedRow>
   for (std::size_t i = 0; i < kAxes; ++i) {
     PlotSpec s;
     s.png = d / (std::string(kAxisNames[i]) + ".png");
-    s.title = fmt::format("{}: estimated vs true ({})", kAxisTitles[i], label);
+    s.title = with_baseline ? fmt::format("{}: {} and {} vs true ({})", kAxisTitles[i], name,
+                                          base_name, label)
+                            : fmt::format("{}: estimated vs true ({})", kAxisTitles[i], label);
     s.xlabel = "time (s)";
     s.ylabel = fmt::format("{} ({})", kAxisNames[i], kAxisUnits[i]);
     s.data = data.string();
     s.series.push_back({"true", static_cast<int>(8 + i), "", "lines lw 2 lc rgb '#000000'"});
-    s.series.push_back({"estimated", static_cast<int>(2 + i), "", "lines lc rgb '#d62728'"});
+    if (with_baseline)
+      s.series.push_back({base_name, static_cast<int>(14 + i), "", "lines lc rgb '#1f77b4'"});
+    s.series.push_back({with_baseline ? name : "estimated", static_cast<int>(2 + i), "",
+                        "lines lc rgb '#d62728'"});
+    specs.push_back(std::move(s));
+  }
+  // With a baseline the errors, which the values' scale hides: both streams' error per axis.
+  for (std::size_t i = 0; with_baseline && i < kAxes; ++i) {
+    PlotSpec s;
+    s.png = d / (std::string(kAxisNames[i]) + "_error.png");
+    s.title = fmt::format("{}: error of {} and of {} ({})", kAxisTitles[i], name, base_name,
+                          label);
+    s.xlabel = "time (s)";
+    s.ylabel = fmt::format("error of {} ({})", kAxisNames[i], kAxisUnits[i]);
+    s.data = data.string();
+    s.series.push_back({base_name, static_cast<int>(26 + i), "", "lines lc rgb '#1f77b4'"});
+    s.series.push_back({name, static_cast<int>(20 + i), "", "lines lw 2 lc rgb '#d62728'"});
     specs.push_back(std::move(s));
   }
   const std::string err = render_plots(specs, d / "estimate_vs_truth.gp");
   if (!err.empty()) return err;
   for (std::size_t i = 0; i < kAxes; ++i)
-    extras.plots.emplace_back(fmt::format("{}: estimated vs true", kAxisTitles[i]),
+    extras.plots.emplace_back(
+        with_baseline ? fmt::format("{}: {} and {} vs true", kAxisTitles[i], name, base_name)
+                      : fmt::format("{}: estimated vs true", kAxisTitles[i]),
+        relative_to(specs[i].png.string(), report_dir));
+  for (std::size_t i = kAxes; i < specs.size(); ++i)
+    extras.plots.emplace_back(fmt::format("{}: error of {} and of {}", kAxisTitles[i - kAxes],
+                                          name, base_name),
                               relative_to(specs[i].png.string(), report_dir));
   return {};
 }
@@ -156,6 +261,19 @@ CLI::App* add_compare_command(CLI::App& app, CompareOptions& o) {
                   "Write PNG plots of estimate vs truth (one per axis) and their data here; "
                   "the report links them")
       ->type_name("DIR");
+  cmd->add_option("--baseline", o.baseline_path,
+                  "A second estimate stream of the same flight, in either --rates format (e.g. "
+                  "the per-sample output when --rates is the filter's): compared with the same "
+                  "truth and shown side by side in the report, the JSON, the summary and the "
+                  "plots, with the ratio of the RMS errors per axis")
+      ->type_name("RATES.csv|OUT.log");
+  cmd->add_option("--label", o.label, "With --baseline: the name of --rates in the side by side")
+      ->type_name("NAME")
+      ->capture_default_str();
+  cmd->add_option("--baseline-label", o.baseline_label,
+                  "With --baseline: the name of the baseline in the side by side")
+      ->type_name("NAME")
+      ->capture_default_str();
   cmd->add_option("--window", o.settings.window_s,
                   "Width of the per-window RMS table in s; windows start at multiples of it")
       ->check(CLI::Validator(
@@ -202,8 +320,11 @@ CLI::App* add_compare_command(CLI::App& app, CompareOptions& o) {
 int run_compare(const CompareOptions& o, std::FILE* out) {
   try {
     std::ifstream truth;
-    std::ifstream rates;
-    if (!open_input(truth, o.truth_path) || !open_input(rates, o.rates_path)) return kExitNoInput;
+    Estimates rates, baseline;
+    const bool with_baseline = !o.baseline_path.empty();
+    if (!open_input(truth, o.truth_path) || !open_input(rates.file, o.rates_path) ||
+        (with_baseline && !open_input(baseline.file, o.baseline_path)))
+      return kExitNoInput;
     // No output may replace an input or a special file: all of them are checked before
     // anything is written.
     for (const std::string& p : {o.report_path, o.json_path}) {
@@ -216,58 +337,36 @@ int run_compare(const CompareOptions& o, std::FILE* out) {
 
     ErrorLog log;
     ReportExtras extras = o.extras;
-    std::istringstream captured;
-    std::istream* rates_in = &rates;
-    bool capture_bad = false;
-    if (looks_like_candump(o.rates_path)) {
-      CaptureSettings cs;
-      cs.node_id = o.node_id;
-      const CaptureResult cap =
-          read_capture(rates, o.rates_path, cs, [&log](const std::string& m) { log(m); });
-      if (cap.read_error) return kExitIo;
-      capture_bad = cap.bad_lines + cap.bad_frames > 0;
-      spdlog::info("compare: {}: {} lines, {} rate-state, {} CANaerospace, {} health, {} other "
-                   "frames; {} bad lines, {} bad frames",
-                   o.rates_path, cap.lines, cap.rate_state_frames, cap.canas_frames,
-                   cap.health_frames, cap.other_frames, cap.bad_lines, cap.bad_frames);
-      if (cap.rate_state_frames == 0 && cap.canas_frames == 0)
-        spdlog::warn("compare: {} holds no output frame of node {}", o.rates_path, o.node_id);
-      extras.bus.emplace_back("estimates from",
-                              cap.used_rate_state
-                                  ? fmt::format("{} rate-state frames", cap.rate_state_frames)
-                                  : fmt::format("{} CANaerospace messages", cap.canas_frames));
-      if (cap.used_rate_state)
-        extras.bus.emplace_back("rate-state frames lost (counter gaps) / out of order",
-                                fmt::format("{} / {}", cap.counter_gaps, cap.out_of_order));
-      extras.bus.emplace_back("undecodable lines / output frames",
-                              fmt::format("{} / {}", cap.bad_lines, cap.bad_frames));
-      if (cap.last_health) {
-        const can::Health& h = *cap.last_health;
-        extras.bus.emplace_back("daemon: frames received (last health frame)",
-                                std::to_string(h.frames_received));
-        extras.bus.emplace_back("daemon: frames rejected", std::to_string(h.frames_rejected));
-        extras.bus.emplace_back("daemon: samples missing", std::to_string(h.samples_missing));
-        extras.bus.emplace_back("daemon: estimates published",
-                                std::to_string(h.estimates_published));
-      }
-      captured.str(cap.rates_csv);
-      rates_in = &captured;
-    }
-    std::vector<MatchedRow> matched;
+    if (decode_estimates(o.rates_path, o.node_id, log, &extras.bus, rates) != kExitOk ||
+        (with_baseline &&
+         decode_estimates(o.baseline_path, o.node_id, log, nullptr, baseline) != kExitOk))
+      return kExitIo;
+    const bool capture_bad = rates.capture_bad || baseline.capture_bad;
+    std::vector<MatchedRow> matched, baseline_matched;
     const bool plots = !o.plots_dir.empty();
-    const MatchSink on_match = [&](double t, std::span<const double> e,
-                                   std::span<const double> tr, bool usable) {
-      MatchedRow m;
-      m.t = t;
-      for (std::size_t i = 0; i < kAxes; ++i) {
-        m.estimate[i] = usable ? e[i] : std::nan("");
-        m.truth[i] = tr[i];
-      }
-      matched.push_back(m);
-    };
-    CompareResult r = compare_streams(truth, o.truth_path, *rates_in, o.rates_path, o.settings,
+    CompareResult r = compare_streams(truth, o.truth_path, *rates.in, o.rates_path, o.settings,
                                       [&log](const std::string& m) { log(m); },
-                                      plots ? on_match : MatchSink{});
+                                      plots ? collect_rows(matched) : MatchSink{});
+    if (with_baseline && !r.fatal) {
+      // The truth once more, from its start, for the baseline.
+      std::ifstream truth_again;
+      if (!open_input(truth_again, o.truth_path)) return kExitNoInput;
+      SideBySide side;
+      side.label = o.label;
+      side.baseline_label = o.baseline_label;
+      side.baseline = compare_streams(truth_again, o.truth_path, *baseline.in, o.baseline_path,
+                                      o.settings, [&log](const std::string& m) { log(m); },
+                                      plots ? collect_rows(baseline_matched) : MatchSink{});
+      if (side.baseline.fatal) {
+        spdlog::error("compare: the baseline {}: nothing compared, no report written",
+                      o.baseline_path);
+        return compare_exit_code(side.baseline, {});
+      }
+      if (side.baseline.rates.bad_rows > 0)
+        spdlog::error("compare: {} bad rows of the baseline {} skipped",
+                      side.baseline.rates.bad_rows, o.baseline_path);
+      extras.side_by_side = std::move(side);
+    }
     if (log.hidden() > 0)
       spdlog::error("compare: {} more bad rows not shown", log.hidden());
     if (r.fatal) {
@@ -290,14 +389,17 @@ int run_compare(const CompareOptions& o, std::FILE* out) {
       const std::string report_dir =
           std::filesystem::path(o.report_path).parent_path().string();
       const std::string err = write_rate_plots(o.plots_dir, matched, o.rates_path, report_dir,
-                                               extras);
+                                               extras, baseline_matched);
       if (err.empty())
-        spdlog::info("compare: wrote {} plots into {}", kAxes, o.plots_dir);
+        spdlog::info("compare: wrote {} plots into {}", baseline_matched.empty() ? kAxes : 2 * kAxes,
+                     o.plots_dir);
       else
         spdlog::error("compare: plots: {}", err);
     }
     const std::vector<AcceptanceFailure> failures = check_acceptance(r, o.thresholds);
+    const SideBySide* side = extras.side_by_side ? &*extras.side_by_side : nullptr;
     int rc = compare_exit_code(r, failures);
+    if (side != nullptr && rc == kExitOk && side->baseline.bad_rows() > 0) rc = kExitDataErr;
     if (capture_bad && rc == kExitOk) rc = kExitDataErr;
     bool report_written = false;
     try {
@@ -306,12 +408,12 @@ int run_compare(const CompareOptions& o, std::FILE* out) {
         report_written = true;
       }
       if (!o.json_path.empty())
-        write_atomically(o.json_path, format_json(r, o.thresholds, failures));
+        write_atomically(o.json_path, format_json(r, o.thresholds, failures, side));
     } catch (const OutputError& e) {
       spdlog::error("compare: {}", e.what());
       rc = kExitCantCreate;
     }
-    std::string text = format_summary(r, o.thresholds, failures);
+    std::string text = format_summary(r, o.thresholds, failures, side);
     if (report_written) text += "report: " + o.report_path + "\n";
     std::fputs(text.c_str(), out);
     std::fflush(out);

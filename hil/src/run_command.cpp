@@ -12,6 +12,7 @@
 
 #include <CLI/CLI.hpp>
 #include <spdlog/fmt/fmt.h>
+#include <toml++/toml.h>
 #include <spdlog/spdlog.h>
 
 #include <atomic>
@@ -67,12 +68,13 @@ void write_text(const fs::path& p, const std::string& text) {
   f.commit();
 }
 
-/// config.toml for the run: the scenario's, with these [can] keys set (replaced where the
-/// scenario has them, added otherwise; a [can] table is added when it has none).
-std::string run_config(const std::string& text,
+/// config.toml for the run: the scenario's, with these keys of `table` set (replaced where the
+/// scenario has them, added otherwise; the table is added when it has none).
+std::string run_config(const std::string& text, const std::string& table,
                        const std::vector<std::pair<std::string, std::string>>& can_keys) {
   std::istringstream in(text);
   std::string out, line;
+  const std::string header = "[" + table + "]";
   bool in_can = false, saw_can = false;
   std::vector<bool> wrote(can_keys.size(), false);
   const auto key_of = [](const std::string& l) { return l.substr(0, l.find_first_of(" =")); };
@@ -85,7 +87,7 @@ std::string run_config(const std::string& text,
   while (std::getline(in, line)) {
     if (!line.empty() && line[0] == '[') {
       finish_can();
-      if (line.rfind("[can]", 0) == 0) in_can = saw_can = true;
+      if (line.rfind(header, 0) == 0) in_can = saw_can = true;
     } else if (in_can) {
       bool replaced = false;
       for (std::size_t i = 0; i < can_keys.size() && !replaced; ++i) {
@@ -99,7 +101,7 @@ std::string run_config(const std::string& text,
   }
   finish_can();
   if (!saw_can) {
-    out += "\n[can]\n";
+    out += "\n" + header + "\n";
     for (const auto& [k, v] : can_keys) out += k + " = " + v + "\n";
   }
   return out;
@@ -540,6 +542,12 @@ error; 73 cannot write the outputs; 124/125 with-vcan timed out / failed. See do
                   "likewise")
       ->check(CLI::PositiveNumber)
       ->type_name("S");
+  cmd->add_option("--filter", o.filter,
+                  "[filter] mode of the run's config (default: the scenario's). With the filter "
+                  "on, the report and plots show the per-sample estimates of the same samples "
+                  "(gyrolessd --replay with the filter off) side by side")
+      ->check(CLI::IsMember({"off", "forward"}))
+      ->type_name("MODE");
   return cmd;
 }
 
@@ -569,7 +577,7 @@ int run_run(const RunOptions& o) {
     fs::create_directories(out, ec);
     if (ec) throw RunFailure(kExitCantCreate, "cannot create " + out.string() + ": " + ec.message());
     for (const char* f : {"capture.log", "report.md", "summary.json", "checks.txt", "daemon.log",
-                          "replay.json"})
+                          "replay.json", "per-sample.csv", "per-sample.toml", "per-sample.txt"})
       fs::remove(out / f, ec);
     const Expectation expect = load_expectation((sim / "expect.toml").string());
     const fs::path config = out / "config.toml";
@@ -578,7 +586,16 @@ int run_run(const RunOptions& o) {
     if (o.deadline_s > 0.0) keys.emplace_back("deadline_s", fmt::format("{}", o.deadline_s));
     if (o.stale_timeout_s > 0.0)
       keys.emplace_back("stale_timeout_s", fmt::format("{}", o.stale_timeout_s));
-    write_text(config, run_config(read_text(sim / "config.toml"), keys));
+    std::string config_text = run_config(read_text(sim / "config.toml"), "can", keys);
+    if (!o.filter.empty())
+      config_text = run_config(config_text, "filter", {{"mode", "\"" + o.filter + "\""}});
+    write_text(config, config_text);
+    // The filter's mode as the daemon will read it (a bad file is its to report).
+    std::string filter_mode = "off";
+    try {
+      filter_mode = toml::parse(config_text)["filter"]["mode"].value_or(std::string("off"));
+    } catch (const toml::parse_error&) {
+    }
     const std::string gyrolessd =
         o.gyrolessd.empty() ? find_tool("daemon/gyrolessd", "gyrolessd") : o.gyrolessd;
     const fs::path capture_path = out / "capture.log";
@@ -783,6 +800,30 @@ int run_run(const RunOptions& o) {
       if (cap.last_health) obs.rejected_total = cap.last_health->frames_rejected;
     }
     CompareOptions co;
+    if (filter_mode != "off") {
+      // The per-sample estimates of the same samples, for the side by side: the same
+      // configuration with the filter off, through gyrolessd --replay.
+      const fs::path base_cfg = out / "per-sample.toml";
+      const fs::path base_rates = out / "per-sample.csv";
+      write_text(base_cfg, run_config(config_text, "filter", {{"mode", "\"off\""}}));
+      spdlog::info("run: the per-sample baseline: {} --replay {} with [filter] mode = \"off\"",
+                   gyrolessd, (sim / "samples.log").string());
+      const int rc = run_process({gyrolessd, "--config", base_cfg.string(), "--replay",
+                                  (sim / "samples.log").string(), "--output", base_rates.string()},
+                                 {"/dev/null", "", (out / "per-sample.txt").string()});
+      if (rc == kExitDataErr && fs::exists(base_rates.string() + ".partial"))
+        fs::rename(base_rates.string() + ".partial", base_rates, ec);
+      if ((rc != 0 && rc != kExitDataErr) || !fs::exists(base_rates))
+        throw RunFailure(kExitSoftware,
+                         fmt::format("the per-sample baseline: gyrolessd --replay exited with {} "
+                                     "(see {})",
+                                     rc, (out / "per-sample.txt").string()));
+      co.baseline_path = base_rates.string();
+      co.label = filter_mode + " filter";
+      co.baseline_label = "per-sample";
+      extras.bus.emplace_back("[filter] mode", filter_mode + " (the baseline: per-sample, " +
+                                                   "gyrolessd --replay with the filter off)");
+    }
     co.truth_path = (sim / "truth.csv").string();
     co.rates_path = capture_path.string();
     co.report_path = (out / "report.md").string();

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -560,6 +561,81 @@ TEST(CompareCommand, ExitCodesAndAtomicOutputs) {
   fs::remove(o.report_path);
   EXPECT_EQ(run_quiet(bad_header), kExitDataErr);
   EXPECT_FALSE(fs::exists(o.report_path));  // nothing compared, nothing written
+}
+
+// A filtered stream beside its per-sample baseline: the report, JSON, summary and exit code
+// carry both RMS and their ratio; the baseline's bad rows are reported and cost the exit code.
+TEST(CompareCommand, BaselineSideBySide) {
+  const TempDir d("baseline");
+  CompareOptions o;
+  o.truth_path = d.write("truth.csv", truth_csv(11, 0.0, 0.001, zeros)).string();
+  std::string rates = kRatesHeader, base = kRatesHeader;
+  for (int k = 0; k < 10; ++k) {
+    // Errors of +-0.1 (compared) and +-0.2 (baseline) on p and pdot, alternating sign: RMS 0.1
+    // and 0.2 exactly, so the ratio is 0.5; q, r, qdot, rdot exact in both (ratio undefined).
+    const double s = (k % 2) ? 1.0 : -1.0;
+    rates += row(k * 0.001, {0.1 * s, 0, 0, 0.1 * s, 0, 0, 0.05, 1, 1, 0.05, 1, 1, 1, 0, 0});
+    base += row(k * 0.001, {0.2 * s, 0, 0, 0.2 * s, 0, 0, 0.3, 1, 1, 0.3, 1, 1, 1, 0, 0});
+  }
+  o.rates_path = d.write("filtered.csv", rates).string();
+  o.baseline_path = d.write("per-sample.csv", base).string();
+  o.label = "filtered";
+  o.baseline_label = "per-sample";
+  o.report_path = (d.path / "report.md").string();
+  o.json_path = (d.path / "summary.json").string();
+  std::FILE* sink = std::tmpfile();
+  ASSERT_EQ(run_compare(o, sink), kExitOk);
+  std::rewind(sink);
+  std::string summary(4096, '\0');
+  summary.resize(std::fread(summary.data(), 1, summary.size(), sink));
+  std::fclose(sink);
+  EXPECT_NE(summary.find("side by side: RMS of filtered / RMS of per-sample"), std::string::npos)
+      << summary;
+  EXPECT_NE(summary.find("p     rad/s           0.1 /        0.2 = 0.5"), std::string::npos)
+      << summary;
+  std::stringstream md, js;
+  md << std::ifstream(o.report_path).rdbuf();
+  js << std::ifstream(o.json_path).rdbuf();
+  EXPECT_NE(md.str().find("## Side by side: filtered and per-sample"), std::string::npos)
+      << md.str();
+  // The compared stream's errors are within their 0.05 sigma never (0.1 > 0.05): 0 %; the
+  // baseline's within 0.3: 100 %.
+  EXPECT_NE(md.str().find("| p | rad/s | 10 | 10 | 0.1 | 0.2 | 0.5 | 0 % | 100 % |"),
+            std::string::npos)
+      << md.str();
+  EXPECT_NE(md.str().find("| q | rad/s | 10 | 10 | 0 | 0 | – |"), std::string::npos) << md.str();
+  EXPECT_NE(js.str().find("\"baseline\": {\"label\": \"per-sample\", \"compared_label\": "
+                          "\"filtered\""),
+            std::string::npos)
+      << js.str();
+  // 0.2 and 0.5 up to the rounding of the sums (shortest round-trip text).
+  EXPECT_TRUE(std::regex_search(
+      js.str(), std::regex(R"("pdot": \{"count": 10, "rms": 0\.(2|19999)\d*, "ratio": 0\.5\d*\})")))
+      << js.str();
+  EXPECT_NE(js.str().find("\"q\": {\"count\": 10, \"rms\": 0, \"ratio\": null}"),
+            std::string::npos);
+  // Without a baseline there is no such section or key.
+  CompareOptions alone = o;
+  alone.baseline_path.clear();
+  EXPECT_EQ(run_quiet(alone), kExitOk);
+  md.str("");
+  md << std::ifstream(o.report_path).rdbuf();
+  EXPECT_EQ(md.str().find("Side by side"), std::string::npos);
+  // A bad baseline row: reported, every good row used, exit 65; a missing baseline: 66.
+  d.write("per-sample.csv", base + "0.010,x,0,0,0,0,0,1,1,1,1,1,1,1,0,0\n");
+  EXPECT_EQ(run_quiet(o), kExitDataErr);
+  js.str("");
+  js << std::ifstream(o.json_path).rdbuf();
+  EXPECT_NE(js.str().find("\"bad_rows\": 1"), std::string::npos) << js.str();
+  EXPECT_NE(js.str().find("\"pdot\": {\"count\": 10, \"rms\": 0.2"), std::string::npos);
+  CompareOptions missing = o;
+  missing.baseline_path = (d.path / "nope.csv").string();
+  EXPECT_EQ(run_quiet(missing), kExitNoInput);
+  // A baseline with a bad header: nothing compared, nothing written.
+  d.write("per-sample.csv", "t,p\n");
+  fs::remove(o.report_path);
+  EXPECT_EQ(run_quiet(o), kExitDataErr);
+  EXPECT_FALSE(fs::exists(o.report_path));
 }
 
 }  // namespace

@@ -5,6 +5,8 @@
 #   faults.sh live    HIL DAEMON WORK   every scenario through the live daemon on vcan0, all in
 #                                       ONE with-vcan boot (a QEMU boot costs 30-60 s here), plus
 #                                       the golden HIL case (tests/hil_golden/check.sh live)
+# Both modes run four of the scenarios once more with the motion-model filter on (--filter
+# forward): the checks must hold for the filtered output too.
 # WORK must not be under /tmp.
 set -euo pipefail
 mode=$1 hil=$2 daemon=$3 work=$4
@@ -17,6 +19,7 @@ repo=$(cd "$here/../.." && pwd)
 # expected accuracy is the Cramer-Rao bound without the sensor (expect.toml's notes).
 scenarios=(none stuck saturated silent corrupt repeat reorder burst link-down bias noisy dead scale
            stuck-1c bias-1c noisy-1c dead-1c scale-1c)
+forward=(none silent link-down dead-1c)
 rm -rf "$work" && mkdir -p "$work" && cd "$work"
 for f in "${scenarios[@]}"; do
   kind=${f%-1c}
@@ -57,6 +60,18 @@ script=$work/all.sh
       echo "'$hil' -q run --no-vm --speed $speed --deadline 2 --stale-timeout 5 --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
     fi
     echo "echo \"== $f: \$(tail -1 run-$f.txt)\""
+  done
+  # The same checks with the motion-model filter on ([filter] mode = "forward", issue #10):
+  # a flight, a stale cluster, a gap with the interface down (the filter restarts after it) and
+  # an isolated sensor. The report shows the per-sample estimates beside the filtered ones.
+  for f in "${forward[@]}"; do
+    speed=1; [ "$f" = link-down ] && speed=0.1
+    if [ "$mode" = offline ]; then
+      echo "'$hil' -q run --offline --filter forward --sim sim-$f --out run-$f-forward --gyrolessd '$daemon' --no-plots > run-$f-forward.txt 2>&1 || { echo \"FAIL: $f (forward)\"; cat run-$f-forward.txt; fail=1; }"
+    else
+      echo "'$hil' -q run --no-vm --filter forward --speed $speed --deadline 2 --stale-timeout 5 --sim sim-$f --out run-$f-forward --gyrolessd '$daemon' --no-plots > run-$f-forward.txt 2>&1 || { echo \"FAIL: $f (forward)\"; cat run-$f-forward.txt; fail=1; }"
+    fi
+    echo "echo \"== $f (forward): \$(tail -1 run-$f-forward.txt)\""
   done
   if [ "$mode" = live ]; then
     echo "'$repo/tests/hil_golden/check.sh' live '$hil' '$daemon' '$work/golden' || fail=1"

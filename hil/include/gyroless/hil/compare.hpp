@@ -155,6 +155,16 @@ std::vector<AcceptanceFailure> check_acceptance(const CompareResult& result,
 int compare_exit_code(const CompareResult& result,
                       std::span<const AcceptanceFailure> failures) noexcept;
 
+/// A second estimate stream of the same flight, compared with the same truth and shown beside
+/// the first: e.g. the per-sample estimates when the first is the motion-model filter's.
+struct SideBySide {
+  std::string label{"estimated"};         // what the compared stream (--rates) is
+  std::string baseline_label{"baseline"};  // what the baseline (--baseline) is
+  CompareResult baseline;
+  /// RMS of the compared stream / RMS of the baseline, per axis (NaN where either has none).
+  double ratio(const CompareResult& compared, std::size_t axis) const noexcept;
+};
+
 /// More for the report: plots (title, path relative to the report) and the bus and daemon
 /// figures of a HIL run or a captured log (label, value), each list its own section.
 struct ReportExtras {
@@ -162,6 +172,7 @@ struct ReportExtras {
   std::vector<std::pair<std::string, std::string>> bus;
   std::vector<std::pair<std::string, std::string>> latency;
   std::vector<std::string> notes;  // paragraphs after the bus table
+  std::optional<SideBySide> side_by_side;  // a baseline: its section after the errors per axis
 };
 
 /// Readable Markdown report (numbers "%.4g").
@@ -169,11 +180,16 @@ std::string format_report(const CompareResult& result, std::span<const Threshold
                           std::span<const AcceptanceFailure> failures,
                           const ReportExtras* extras = nullptr);
 /// Machine-readable JSON summary (numbers as shortest round-trip text, NaN as null).
+/// With `side`, a "baseline" object (its label, file, usable count, and per axis its RMS and
+/// the ratio).
 std::string format_json(const CompareResult& result, std::span<const Threshold> thresholds,
-                        std::span<const AcceptanceFailure> failures);
+                        std::span<const AcceptanceFailure> failures,
+                        const SideBySide* side = nullptr);
 /// A short plain-text summary for the terminal.
+/// With `side`, one more line per axis: both RMS and their ratio.
 std::string format_summary(const CompareResult& result, std::span<const Threshold> thresholds,
-                           std::span<const AcceptanceFailure> failures);
+                           std::span<const AcceptanceFailure> failures,
+                           const SideBySide* side = nullptr);
 
 /// One estimate and the truth at its time, for plotting.
 struct MatchedRow {
@@ -189,9 +205,12 @@ extern const std::array<std::string_view, kAxes> kAxisTitles;
 /// (estimated and true value against time: the paper's Figures 3-8), and adds them to
 /// extras.plots with paths relative to `report_dir`. `label` goes into the titles. Returns ""
 /// on success, else what went wrong (no plots then).
+/// With baseline rows (and extras.side_by_side for the labels), each plot shows the baseline
+/// too, matched to the rows by t.
 std::string write_rate_plots(const std::string& dir, std::span<const MatchedRow> rows,
                              const std::string& label, const std::string& report_dir,
-                             ReportExtras& extras);
+                             ReportExtras& extras,
+                             std::span<const MatchedRow> baseline_rows = {});
 
 /// Everything the compare command can be told.
 struct CompareOptions {
@@ -202,6 +221,11 @@ struct CompareOptions {
   CompareSettings settings;
   std::vector<Threshold> thresholds;
   std::string plots_dir;     // empty: no plots; else PNGs of estimate vs truth (Figures 3-8)
+  /// empty: none; else a second estimate stream (RATES.csv or candump log) of the same flight,
+  /// compared with the same truth and shown side by side (report, JSON, summary, plots)
+  std::string baseline_path;
+  std::string label{"estimated"};          // names of the two streams in the side-by-side
+  std::string baseline_label{"baseline"};  // section and the plots' legends
   std::uint8_t node_id{1};   // a candump --rates: the daemon's node id
   ReportExtras extras;       // more sections for the report (gyroless-hil run fills them)
 };

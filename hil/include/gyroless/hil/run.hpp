@@ -30,6 +30,10 @@ struct RunOptions {
   double health_period_s{0.01};  // written into the run's config: counters near the end
   double deadline_s{0.0};        // > 0: the run config's [can] deadline_s (else the scenario's)
   double stale_timeout_s{0.0};   // > 0: the run config's [can] stale_timeout_s
+  /// "off" or "forward": the run config's [filter] mode (empty: the scenario's). With the
+  /// filter on, the per-sample estimates of the same samples (gyrolessd --replay with the
+  /// filter off) are the report's and plots' baseline.
+  std::string filter;
   std::vector<std::string> argv;  // the command line, for the re-exec through with-vcan
 };
 
