@@ -20,6 +20,7 @@
 #include <array>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <functional>
@@ -515,6 +516,45 @@ Config parse_document(Context& ctx, const toml::table& root) {
 
 }  // namespace
 
+namespace {
+
+/// The motion-model filter takes each estimate's error as new at every sample. Static sensor
+/// errors (scale factor, cross-axis, bias) are not: the filter cannot average them away, its
+/// sigma comes out too small, and a static error of the angular acceleration leaks into the
+/// rate through the kinematics (docs/estimators.md, section 7). A warning at the [filter]
+/// mode key when the filter is on and a cluster without a calibration file is assumed to
+/// have such errors.
+void warn_filter_on_uncalibrated_sensors(Config& cfg, const toml::table& root,
+                                         std::string_view source) {
+  if (cfg.filter.mode == FilterMode::kOff) return;
+  const SensorUncertainty& s = cfg.estimator.sensor;
+  if (s.scale_sigma <= 0.0 && s.cross_axis_sigma <= 0.0 && s.bias_sigma_mps2 <= 0.0) return;
+  std::string ids;
+  for (const ClusterConfig& c : cfg.clusters)
+    if (c.calibration_file.empty()) ids += (ids.empty() ? "" : ", ") + std::to_string(c.id);
+  if (ids.empty()) return;
+  const toml::node* mode = root.at_path("filter.mode").node();
+  const int line = mode != nullptr ? static_cast<int>(mode->source().begin.line) : 0;
+  const int column = mode != nullptr ? static_cast<int>(mode->source().begin.column) : 0;
+  const auto g = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%g", v);
+    return std::string(buf);
+  };
+  cfg.warnings.push_back(ConfigDiagnostic{
+      std::string(source), line, column, "filter.mode",
+      "\"" + std::string(to_string(cfg.filter.mode)) + "\" on uncalibrated sensors: cluster(s) " +
+          ids + " have no calibration file and [sensor] assumes static errors (scale " +
+          g(s.scale_sigma) + ", cross-axis " + g(s.cross_axis_sigma) + ", bias " +
+          g(s.bias_sigma_mps2) +
+          " m/s^2). The filter cannot average static errors away: its sigma is too small there, "
+          "and a static error of the angular acceleration leaks into the rate (up to twice the "
+          "per-sample RMS on the spin axis in the HIL rocket flight). Calibrate the clusters "
+          "(docs/calibration.md) or use mode = \"off\" (docs/estimators.md, section 7)"});
+}
+
+}  // namespace
+
 Config parse_config(std::string_view text, std::string_view source_name) {
   Context ctx{std::string(source_name)};
   toml::table root;
@@ -526,6 +566,7 @@ Config parse_config(std::string_view text, std::string_view source_name) {
   }
   Config cfg = parse_document(ctx, root);
   if (!ctx.ok()) throw ConfigError(ConfigError::Kind::kInvalid, ctx.take());
+  warn_filter_on_uncalibrated_sensors(cfg, root, source_name);
   return cfg;
 }
 

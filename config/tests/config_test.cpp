@@ -712,6 +712,28 @@ TEST(ConfigFilter, TheRollAngleHasItsOwnCanAerospaceIdentifier) {
   expect_single(diagnostics_of(base + "roll_angle_id = 2032\n"), 19, "can.roll_angle_id", "2031");
 }
 
+// The filter on sensors assumed to have static errors, without a calibration file: a warning
+// at the mode key (the filter cannot average static errors away); none with the filter off,
+// on white errors only, or with every cluster calibrated.
+TEST(ConfigFilter, OnUncalibratedSensorsItWarnsAtTheModeKey) {
+  const std::string forward = "\n[filter]\nmode = \"forward\"\n";  // mode on line 19
+  const Config c = parse_config(std::string(kValid) + forward, "config.toml");
+  ASSERT_EQ(c.warnings.size(), 1u);
+  EXPECT_EQ(c.warnings[0].line, 19);
+  EXPECT_EQ(c.warnings[0].key_path, "filter.mode");
+  const std::string m = c.warnings[0].to_string();
+  EXPECT_EQ(m.rfind("config.toml:19:", 0), 0u) << m;
+  EXPECT_NE(m.find("cluster(s) 1 have no calibration file"), std::string::npos) << m;
+  EXPECT_NE(m.find("scale 0.03, cross-axis 0.01, bias 0"), std::string::npos) << m;
+  EXPECT_TRUE(parse_config(kValid, "config.toml").warnings.empty());
+  std::string white = kValid;
+  white.replace(white.find("scale_sigma = 0.03"), 18, "scale_sigma = 0.0");
+  white.replace(white.find("cross_axis_sigma = 0.01"), 23, "cross_axis_sigma = 0.0");
+  EXPECT_TRUE(parse_config(white + forward, "config.toml").warnings.empty());
+  std::string calibrated = std::string(kValid) + "calibration = \"c1.cal.toml\"\n" + forward;
+  EXPECT_TRUE(parse_config(calibrated, "config.toml").warnings.empty());
+}
+
 TEST(ConfigFilter, BadValuesNameTheirLine) {
   const std::string base = std::string(kValid) + "\n[filter]\n";  // [filter] on line 18
   expect_single(diagnostics_of(base + "mode = \"kalman\"\n"), 19, "filter.mode",
