@@ -12,6 +12,7 @@
 #include <spdlog/fmt/fmt.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -35,7 +36,8 @@ struct Accumulator {
 };
 
 void run_trial(const StudyOptions& o, const std::string& gyrolessd, const std::string& errors,
-               int clusters, int trial, const fs::path& dir, Accumulator& acc) {
+               const std::string& filter, int clusters, int trial, const fs::path& dir,
+               Accumulator& acc) {
   SimulateOptions so;
   so.scenario = ScenarioKind::kRocketMonteCarlo;
   so.clusters = clusters;
@@ -52,8 +54,16 @@ void run_trial(const StudyOptions& o, const std::string& gyrolessd, const std::s
   const int rc = run_simulate(so);
   spdlog::set_level(level);
   if (rc != kExitOk) throw Failure(rc, fmt::format("simulate failed (exit {}) in {}", rc, so.out_dir));
+  if (filter != "off") {
+    std::ofstream cfg(dir / "sim" / "config.toml", std::ios::app);
+    cfg << "\n[filter]\nmode = \"" << filter << "\"\n";
+    if (!cfg) throw Failure(kExitCantCreate, "cannot write " + (dir / "sim" / "config.toml").string());
+  }
   const fs::path rates = dir / "rates.csv";
-  const int drc = run_process({gyrolessd, "--log-level", "warn", "--config",
+  // The daemon's warning about the filter on uncalibrated sensors is the same for every trial
+  // of a case: shown for its first trial only.
+  const char* level_name = filter != "off" && trial > 0 ? "error" : "warn";
+  const int drc = run_process({gyrolessd, "--log-level", level_name, "--config",
                                (dir / "sim" / "config.toml").string(), "--replay",
                                (dir / "sim" / "samples.csv").string(), "--output",
                                rates.string()});
@@ -84,9 +94,13 @@ void run_trial(const StudyOptions& o, const std::string& gyrolessd, const std::s
     throw Failure(kExitDataErr, "cannot compare " + rates.string() + ": " + r.fatal_error);
 }
 
-StudyCase run_case(const StudyOptions& o, const std::string& gyrolessd, const std::string& key,
-                   const std::string& label, const std::string& errors, int clusters,
-                   Progress& progress, std::size_t& step, std::size_t steps) {
+StudyCase run_case(const StudyOptions& o, const std::string& gyrolessd, std::string key,
+                   std::string label, const std::string& errors, const std::string& filter,
+                   int clusters, Progress& progress, std::size_t& step, std::size_t steps) {
+  if (filter != "off") {
+    key += "_" + filter;
+    label += ", " + filter + (filter == "smoother" ? "" : " filter");
+  }
   const std::size_t n = static_cast<std::size_t>(std::llround(o.duration_s * o.rate_hz));
   Accumulator acc;
   acc.sum_abs_t.assign(n + 1, {});
@@ -97,7 +111,7 @@ StudyCase run_case(const StudyOptions& o, const std::string& gyrolessd, const st
     progress.update(fmt::format("study: {}: trial {}/{} ({} of {} runs)", label, t + 1, o.trials,
                                 step, steps));
     const fs::path dir = o.keep ? base / fmt::format("trial{}", t) : base;
-    run_trial(o, gyrolessd, errors, clusters, t, dir, acc);
+    run_trial(o, gyrolessd, errors, filter, clusters, t, dir, acc);
   }
   if (!o.keep) {
     std::error_code ec;
@@ -107,6 +121,7 @@ StudyCase run_case(const StudyOptions& o, const std::string& gyrolessd, const st
   c.key = key;
   c.label = label;
   c.errors = errors;
+  c.filter = filter;
   c.clusters = clusters;
   c.trials = o.trials;
   c.estimates = acc.count;
@@ -156,8 +171,10 @@ std::string json_num(double x) {
 
 std::string json_case(const StudyCase& c) {
   std::string o = fmt::format("    {{\"key\": \"{}\", \"label\": \"{}\", \"clusters\": {}, "
-                              "\"errors\": \"{}\", \"trials\": {}, \"estimates\": {}",
-                              c.key, c.label, c.clusters, c.errors, c.trials, c.estimates);
+                              "\"errors\": \"{}\", \"filter\": \"{}\", \"trials\": {}, "
+                              "\"estimates\": {}",
+                              c.key, c.label, c.clusters, c.errors, c.filter, c.trials,
+                              c.estimates);
   const auto obj = [&](const char* name, const std::array<double, kAxes>& v) {
     o += fmt::format(", \"{}\": {{", name);
     for (std::size_t i = 0; i < kAxes; ++i)
@@ -294,6 +311,22 @@ CLI::App* add_study_command(CLI::App& app, StudyOptions& o) {
                   "The daemon to replay through (default: the build tree's, else PATH)");
   cmd->add_flag("--progress", o.progress, "Show progress on stderr even when not a terminal");
   cmd->add_flag("--keep", o.keep, "Keep every trial's files under DIR/trials");
+  cmd->add_option_function<std::string>(
+         "--filters",
+         [&o](const std::string& s) {
+           o.filters.clear();
+           for (const std::string& x : split(s)) {
+             if (x != "off" && x != "forward" && x != "smoother")
+               throw CLI::ValidationError("--filters",
+                                          "'" + x + "' is not off, forward or smoother");
+             if (std::find(o.filters.begin(), o.filters.end(), x) != o.filters.end())
+               throw CLI::ValidationError("--filters", "'" + x + "' is listed twice");
+             o.filters.push_back(x);
+           }
+         },
+         "[filter] modes to run every configuration with, side by side in the tables and "
+         "plots (default off: per-sample only; e.g. off,forward,smoother)")
+      ->type_name("LIST");
   return cmd;
 }
 
@@ -308,17 +341,21 @@ int run_study(const StudyOptions& o) {
     Progress progress(o.progress);
     const std::size_t steps =
         static_cast<std::size_t>(o.trials) *
-        ((o.monte_carlo ? o.clusters.size() : 0) + (o.breakdown ? o.sources.size() : 0));
+        ((o.monte_carlo ? o.clusters.size() : 0) + (o.breakdown ? o.sources.size() : 0)) *
+        o.filters.size();
     std::size_t step = 0;
     std::vector<StudyCase> mc, bd;
     if (o.monte_carlo)
       for (int m : o.clusters)
-        mc.push_back(run_case(o, gyrolessd, fmt::format("m{}", m), fmt::format("{} clusters", m),
-                              "paper", m, progress, step, steps));
+        for (const std::string& f : o.filters)
+          mc.push_back(run_case(o, gyrolessd, fmt::format("m{}", m),
+                                fmt::format("{} clusters", m), "paper", f, m, progress, step,
+                                steps));
     if (o.breakdown)
       for (const std::string& s : o.sources)
-        bd.push_back(run_case(o, gyrolessd, s, source_label(s), source_errors(s),
-                              o.breakdown_clusters, progress, step, steps));
+        for (const std::string& f : o.filters)
+          bd.push_back(run_case(o, gyrolessd, s, source_label(s), source_errors(s), f,
+                                o.breakdown_clusters, progress, step, steps));
     progress.done();
 
     std::vector<PlotSpec> specs;
@@ -345,6 +382,16 @@ int run_study(const StudyOptions& o) {
                      std::to_string(o.seed) +
                      ") through `gyrolessd --replay`; the numbers are the mean absolute error "
                      "over every estimate of every trial.\n\n";
+    if (o.filters.size() > 1 || o.filters.front() != "off") {
+      md += "Each configuration ran with `[filter] mode` =";
+      for (std::size_t k = 0; k < o.filters.size(); ++k)
+        md += fmt::format("{} `{}`", k ? "," : "", o.filters[k]);
+      md += " on the same flights (rows and curves named after the mode; `off` is the "
+            "per-sample estimate). On the paper's errors the sensors are uncalibrated: the "
+            "filter cannot average their static errors away and can be less accurate than "
+            "per-sample there (docs/estimators.md, section 7); the noise and ADC rows of the "
+            "breakdown show what it adds on white errors.\n\n";
+    }
     if (!mc.empty()) {
       md += "## Mean absolute error by cluster count (paper errors)\n\n" +
             table(mc, "clusters") + "\n";

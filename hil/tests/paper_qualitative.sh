@@ -7,6 +7,11 @@
 #     with 2 clusters (the paper's Figure 9 shows well under 1 %);
 #  3. scale factor and cross-axis dominate the error breakdown: for p, q and r they are the two
 #     largest of the paper's sources (scale, cross-axis, bias, noise, ADC) for 2 clusters.
+#  4. what the motion-model filter adds on white errors (noise alone, 2 clusters, study
+#     --filters off,forward,smoother): forward below 0.6x and the smoother below 0.4x the
+#     per-sample mean |error| on every axis (issue #10's acceptance is 0.55x / 0.35x in RMS on
+#     the coning flight, checked tightly by the Filter.* unit tests; here the margin covers 5
+#     dispersed flights, and the check is that study runs the filter at all).
 # 5 trials per configuration (fixed seed 1): enough to order effects that differ by 2x or more.
 set -euo pipefail
 hil=$1 daemon=$2 work=$3
@@ -41,4 +46,20 @@ for a in ("p", "q", "r"):
 if fail:
     sys.exit("FAIL:\n  " + "\n  ".join(fail))
 print("ok: the paper's qualitative results hold")
+PY
+"$hil" -q study --out "$work/filter" --no-monte-carlo --sources noise --trials 5 \
+    --filters off,forward,smoother --gyrolessd "$daemon" --no-plots > /dev/null
+/usr/bin/python3 - "$work/filter/study.json" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+by = {c["filter"]: c["mean_abs_error"] for c in s["breakdown"]}
+fail = []
+for mode, limit in (("forward", 0.6), ("smoother", 0.4)):
+    ratios = {a: by[mode][a] / by["off"][a] for a in ("p", "q", "r", "pdot", "qdot", "rdot")}
+    print(f"{mode} / per-sample mean |error| (noise alone): " +
+          ", ".join(f"{a} {r:.3g}" for a, r in ratios.items()))
+    fail += [f"{mode}: {a} ratio {r:.3g} > {limit}" for a, r in ratios.items() if not r < limit]
+if fail:
+    sys.exit("FAIL:\n  " + "\n  ".join(fail))
+print("ok: the filter and the smoother reduce the error on white errors")
 PY

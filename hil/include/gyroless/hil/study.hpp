@@ -33,6 +33,9 @@ struct StudyOptions {
   bool progress{false};
   bool plots{true};
   bool keep{false};  // keep each trial's files
+  /// [filter] modes each configuration runs with ("off", "forward", "smoother"): one case per
+  /// configuration and mode, side by side in the tables and the plots.
+  std::vector<std::string> filters{"off"};
 };
 
 /// One configuration (a cluster count with the paper's errors, or one error source alone),
@@ -42,6 +45,7 @@ struct StudyCase {
   std::string key;        // "m10", "scale"
   int clusters{0};
   std::string errors;     // --errors list
+  std::string filter{"off"};  // [filter] mode of its replays
   int trials{0};
   std::array<double, kAxes> mae{};           // mean |error| over every usable estimate
   std::array<double, kAxes> rms{};
