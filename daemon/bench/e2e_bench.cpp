@@ -2,7 +2,7 @@
 // (docs/daemon.md, "Benchmark"). Run it through hil/vm/with-vcan:
 //
 //   hil/vm/with-vcan -- build/daemon/gyrolessd_e2e_bench --daemon build/daemon/gyrolessd
-//       [--iface vcan0] [--clusters 7] [--method gls] [--rates 1000,3500,7000] [--seconds 3]
+//       [--iface vcan0] [--clusters 7] [--method gls] [--filter off] [--rates 1000,3500,7000] [--seconds 3]
 //
 // It writes a configuration with N clusters, starts gyrolessd on it, then for each input rate
 // (CAN FD sample frames per second, all clusters together) sends exact sample frames of a
@@ -48,7 +48,7 @@ namespace {
 using namespace gyroless;
 
 struct Args {
-  std::string daemon, iface = "vcan0", method = "gls", work = ".";
+  std::string daemon, iface = "vcan0", method = "gls", filter = "off", work = ".";
   int clusters = 7;
   std::vector<int> rates{1000, 3500, 7000};
   double seconds = 3.0;
@@ -97,6 +97,11 @@ std::variant<Args, int> parse(int argc, char** argv) {
       ->check(CLI::IsMember({"fixed-only", "merhav", "closed-form", "ml", "gls"}))
       ->capture_default_str()
       ->type_name("M");
+  app.add_option("--filter", a.filter,
+                 "[filter] mode of the generated configuration (live: off or forward)")
+      ->check(CLI::IsMember({"off", "forward"}))
+      ->capture_default_str()
+      ->type_name("MODE");
   app.add_option("--rates", a.rates,
                  "Input rates to run one after the other, in sample frames per second over "
                  "all clusters together, comma-separated positive integers")
@@ -135,7 +140,7 @@ std::string config_text(const Args& a) {
                   a.iface +
                   "\"\nstale_timeout_s = 1.0\ndeadline_s = 0.05\nadc_bits = 16\n"
                   "sensitivity_v_per_g = 0.0125\nhealth_period_s = 1.0\n[daemon]\n"
-                  "stats_period_s = 1000\n";
+                  "stats_period_s = 1000\n[filter]\nmode = \"" + a.filter + "\"\n";
   for (int c = 0; c < a.clusters; ++c) {
     const double ang = 2.0 * kPi * c / a.clusters;
     char buf[512];
@@ -238,8 +243,8 @@ int run(const Args& a) {
     return 1;
   }
 
-  std::printf("gyrolessd e2e on %s: %d clusters, method %s, %.1f s per rate\n", a.iface.c_str(),
-              a.clusters, a.method.c_str(), a.seconds);
+  std::printf("gyrolessd e2e on %s: %d clusters, method %s, filter %s, %.1f s per rate\n",
+              a.iface.c_str(), a.clusters, a.method.c_str(), a.filter.c_str(), a.seconds);
   std::printf("%10s %10s %10s %8s %10s %12s %12s %12s\n", "frames/s", "sets", "outputs", "lost",
               "core %", "CPU us/frm", "lat p50 us", "lat p99 us");
   double t_sample = 1.0;  // sensor time, continuous over the rates

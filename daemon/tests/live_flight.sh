@@ -7,6 +7,9 @@
 #              mixed into the stream: each rejected / counted, every good frame still used, the
 #              error frames logged in a few lines, not 1000
 #   decimated  [can] output_every = 4: one averaged output per 4 estimates, still accurate
+#   forward    [filter] mode = "forward" on calibrated sensors (white errors only, where the
+#              filter's sigma holds): every estimate within 3 sigma (95 %), equal to
+#              gyrolessd --replay with the same configuration, no degraded estimate
 # Usage: live_flight.sh GYROLESS_HIL GYROLESSD CAPTURE_CHECK WORK_DIR
 source "$(dirname "$0")/live_common.sh"
 
@@ -16,6 +19,14 @@ with_can sim/config.toml normal.toml "${relaxed[@]}"
 with_can normal.toml decimated.toml "output_every = 4"
 stretch sim/samples.log normal.log 4
 "$daemon" --log-level warn --config normal.toml --replay sim/samples.log --output reference.log
+# forward: the same flight on calibrated sensors, the filter on.
+"$hil" -q simulate --scenario rocket --clusters 2 --duration 0.1 --adc-bits 16 \
+    --sensitivity-v-per-g 0.0125 --errors noise,quantization --out simc
+sed -i 's/^interface = .*/interface = "vcan0"/' simc/config.toml
+with_can simc/config.toml forward.toml "${relaxed[@]}"
+printf '\n[filter]\nmode = "forward"\n' >> forward.toml
+stretch simc/samples.log forward.log 4
+"$daemon" --log-level warn --config forward.toml --replay simc/samples.log --output reference-forward.log
 
 # mixed: after instant 40, a copy of cluster 1's frame with one data byte flipped (bad CRC);
 # after instant 60 the same frame again (counter repeat); a foreign standard frame; 1000
@@ -30,7 +41,7 @@ stretch mixed.raw mixed.log 4
 
 cat > guest.sh <<'GUEST'
 source ./guest_lib.sh
-for run in normal mixed decimated; do
+for run in normal mixed decimated forward; do
   cfg=$run.toml; [ "$run" = mixed ] && cfg=normal.toml
   log=$run.log; [ "$run" = decimated ] && log=normal.log
   start_capture "$run.capture"
@@ -43,7 +54,7 @@ done
 GUEST
 DAEMON=$daemon "$src/hil/vm/with-vcan" --timeout 600 --env DAEMON -- bash guest.sh
 
-for run in normal mixed decimated; do
+for run in normal mixed decimated forward; do
   [ "$(cat $run.rc)" = 0 ] || { cat $run.txt; fail "$run: gyrolessd exited with $(cat $run.rc) after SIGTERM"; }
   expect_log $run.txt "final counters" "$run: final counters logged"
 done
@@ -67,4 +78,8 @@ lines=$(grep -c "error frame" mixed.txt || true)
     --min-estimates $((n / 4)) --max-degraded 0 --expect-stopping || fail "decimated output"
 m=$(grep -o "published [0-9]*" decimated.txt | tail -1 | cut -d" " -f2)
 [ "$m" = $((n / 4)) ] || fail "decimated: published $m outputs for $n estimates, expected $((n / 4))"
-echo "ok: live flight on vcan0 (normal, mixed, decimated)"
+"$check" --capture forward.capture.log --truth simc/truth.csv --reference reference-forward.log \
+    --min-estimates "$n" --max-degraded 0 --expect-stopping --ref-tol 0.01 ||
+  fail "forward filter"
+expect_log forward.txt "rejected 0 \[none\]" "forward: nothing rejected"
+echo "ok: live flight on vcan0 (normal, mixed, decimated, forward)"
