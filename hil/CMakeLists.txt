@@ -40,7 +40,7 @@ if(GYROLESS_BUILD_TESTS)
              COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/faults.sh live
                      $<TARGET_FILE:gyroless-hil> $<TARGET_FILE:gyrolessd>
                      ${CMAKE_CURRENT_BINARY_DIR}/faults_live)
-    set_tests_properties(hil_faults_live PROPERTIES LABELS "hil" TIMEOUT 900 PROCESSORS 2)
+    set_tests_properties(hil_faults_live PROPERTIES LABELS "hil" TIMEOUT 1800 PROCESSORS 2)
   endif()
   # The same scenarios and the golden case offline (gyrolessd --replay): no bus needed.
   add_test(NAME hil_faults_offline

@@ -81,5 +81,8 @@ script=$work/all.sh
 if [ "$mode" = offline ]; then
   bash "$script"
 else
-  "$repo/hil/vm/with-vcan" --timeout 600 -- bash "$script"
+  # A hang guard, not a verdict on speed: the 22 runs did not end within 600 s in a guest on a
+  # host running two busy loops, the whole hil label and a build; the 19 runs before the
+  # filter's took 93 s on a quiet host.
+  "$repo/hil/vm/with-vcan" --timeout 1500 -- bash "$script"
 fi
