@@ -354,9 +354,14 @@ int run_compare(const CompareOptions& o, std::FILE* out) {
       SideBySide side;
       side.label = o.label;
       side.baseline_label = o.baseline_label;
-      side.baseline = compare_streams(truth_again, o.truth_path, *baseline.in, o.baseline_path,
-                                      o.settings, [&log](const std::string& m) { log(m); },
-                                      plots ? collect_rows(baseline_matched) : MatchSink{});
+      // The truth's bad rows were reported with --rates: only the baseline's are new here.
+      const std::string truth_prefix = o.truth_path + ":";
+      side.baseline = compare_streams(
+          truth_again, o.truth_path, *baseline.in, o.baseline_path, o.settings,
+          [&log, &truth_prefix](const std::string& m) {
+            if (m.rfind(truth_prefix, 0) != 0) log(m);
+          },
+          plots ? collect_rows(baseline_matched) : MatchSink{});
       if (side.baseline.fatal) {
         spdlog::error("compare: the baseline {}: nothing compared, no report written",
                       o.baseline_path);
@@ -399,8 +404,10 @@ int run_compare(const CompareOptions& o, std::FILE* out) {
     const std::vector<AcceptanceFailure> failures = check_acceptance(r, o.thresholds);
     const SideBySide* side = extras.side_by_side ? &*extras.side_by_side : nullptr;
     int rc = compare_exit_code(r, failures);
-    if (side != nullptr && rc == kExitOk && side->baseline.bad_rows() > 0) rc = kExitDataErr;
-    if (capture_bad && rc == kExitOk) rc = kExitDataErr;
+    // Bad input (65) outranks a failed acceptance (1), as for --rates' own bad rows.
+    const bool baseline_bad = side != nullptr && side->baseline.rates.bad_rows > 0;
+    if ((baseline_bad || capture_bad) && (rc == kExitOk || rc == kExitAcceptance))
+      rc = kExitDataErr;
     bool report_written = false;
     try {
       if (!o.report_path.empty()) {

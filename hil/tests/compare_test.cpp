@@ -628,6 +628,9 @@ TEST(CompareCommand, BaselineSideBySide) {
   js << std::ifstream(o.json_path).rdbuf();
   EXPECT_NE(js.str().find("\"bad_rows\": 1"), std::string::npos) << js.str();
   EXPECT_NE(js.str().find("\"pdot\": {\"count\": 10, \"rms\": 0.2"), std::string::npos);
+  CompareOptions failing = o;  // the bad row outranks a failed limit, as for --rates
+  failing.thresholds = *parse_thresholds("p=0.01");
+  EXPECT_EQ(run_quiet(failing), kExitDataErr);
   CompareOptions missing = o;
   missing.baseline_path = (d.path / "nope.csv").string();
   EXPECT_EQ(run_quiet(missing), kExitNoInput);
