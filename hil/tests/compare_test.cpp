@@ -10,7 +10,6 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
-#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -608,10 +607,18 @@ TEST(CompareCommand, BaselineSideBySide) {
                           "\"filtered\""),
             std::string::npos)
       << js.str();
-  // 0.2 and 0.5 up to the rounding of the sums (shortest round-trip text).
-  EXPECT_TRUE(std::regex_search(
-      js.str(), std::regex(R"("pdot": \{"count": 10, "rms": 0\.(2|19999)\d*, "ratio": 0\.5\d*\})")))
-      << js.str();
+  // 0.2 and 0.5 up to the rounding of the sums (shortest round-trip text). No <regex>: GCC
+  // 12's -Wmaybe-uninitialized fires inside it under ASan.
+  {
+    const std::string& j = js.str();
+    const std::size_t at = j.find("\"pdot\": {\"count\": 10, \"rms\": ");
+    ASSERT_NE(at, std::string::npos) << j;
+    const std::size_t end = j.find('}', at);
+    const std::string obj = j.substr(at, end - at);
+    const std::size_t rms = obj.find("\"rms\": ") + 7, ratio = obj.find("\"ratio\": ") + 9;
+    EXPECT_NEAR(std::stod(obj.substr(rms)), 0.2, 1e-12) << obj;
+    EXPECT_NEAR(std::stod(obj.substr(ratio)), 0.5, 1e-12) << obj;
+  }
   EXPECT_NE(js.str().find("\"q\": {\"count\": 10, \"rms\": 0, \"ratio\": null}"),
             std::string::npos);
   // Without a baseline there is no such section or key.
