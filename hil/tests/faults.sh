@@ -45,34 +45,31 @@ for f in "${scenarios[@]}"; do
       --sensitivity-v-per-g 0.0125 --errors "$errors" --fault "$kind" "${window[@]}" --out "sim-$f"
 done
 script=$work/all.sh
+# emit_run SCENARIO [--filter forward]: the lines of all.sh that run one scenario and report it
+# (RUN dir run-SCENARIO, or run-SCENARIO-forward with the filter on).
+emit_run() {
+  local f=$1 filter=("${@:2}") out=run-$1 tag=$1 speed=1
+  [ ${#filter[@]} -gt 0 ] && out=run-$f-forward tag="$f (forward)"
+  # link-down at a tenth of real time: the daemon probes a down interface every 0.25 s, and
+  # the 100 ms of log time allowed for its recovery are then 1 s as played, four probes and
+  # twenty times the guest's stalls (at 1x a stall could make it miss them).
+  [ "$f" = link-down ] && speed=0.1
+  if [ "$mode" = offline ]; then
+    echo "'$hil' -q run --offline ${filter[*]} --sim sim-$f --out $out --gyrolessd '$daemon' --no-plots > $out.txt 2>&1 || { echo \"FAIL: $tag\"; cat $out.txt; fail=1; }"
+  else
+    # No set may be fused by the guest's timing: deadline and stale timeout far above its
+    # stalls (tens of ms); the scenarios' own losses do the rest.
+    echo "'$hil' -q run --no-vm ${filter[*]} --speed $speed --deadline 2 --stale-timeout 5 --sim sim-$f --out $out --gyrolessd '$daemon' --no-plots > $out.txt 2>&1 || { echo \"FAIL: $tag\"; cat $out.txt; fail=1; }"
+  fi
+  echo "echo \"== $tag: \$(tail -1 $out.txt)\""
+}
 {
   echo 'set -u; fail=0'
-  for f in "${scenarios[@]}"; do
-    # link-down at a tenth of real time: the daemon probes a down interface every 0.25 s, and
-    # the 100 ms of log time allowed for its recovery are then 1 s as played, four probes and
-    # twenty times the guest's stalls (at 1x a stall could make it miss them).
-    speed=1; [ "$f" = link-down ] && speed=0.1
-    if [ "$mode" = offline ]; then
-      echo "'$hil' -q run --offline --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
-    else
-      # No set may be fused by the guest's timing: deadline and stale timeout far above its
-      # stalls (tens of ms); the scenarios' own losses do the rest.
-      echo "'$hil' -q run --no-vm --speed $speed --deadline 2 --stale-timeout 5 --sim sim-$f --out run-$f --gyrolessd '$daemon' --no-plots > run-$f.txt 2>&1 || { echo \"FAIL: $f\"; cat run-$f.txt; fail=1; }"
-    fi
-    echo "echo \"== $f: \$(tail -1 run-$f.txt)\""
-  done
+  for f in "${scenarios[@]}"; do emit_run "$f"; done
   # The same checks with the motion-model filter on ([filter] mode = "forward", issue #10):
   # a flight, a stale cluster, a gap with the interface down (the filter restarts after it) and
   # an isolated sensor. The report shows the per-sample estimates beside the filtered ones.
-  for f in "${forward[@]}"; do
-    speed=1; [ "$f" = link-down ] && speed=0.1
-    if [ "$mode" = offline ]; then
-      echo "'$hil' -q run --offline --filter forward --sim sim-$f --out run-$f-forward --gyrolessd '$daemon' --no-plots > run-$f-forward.txt 2>&1 || { echo \"FAIL: $f (forward)\"; cat run-$f-forward.txt; fail=1; }"
-    else
-      echo "'$hil' -q run --no-vm --filter forward --speed $speed --deadline 2 --stale-timeout 5 --sim sim-$f --out run-$f-forward --gyrolessd '$daemon' --no-plots > run-$f-forward.txt 2>&1 || { echo \"FAIL: $f (forward)\"; cat run-$f-forward.txt; fail=1; }"
-    fi
-    echo "echo \"== $f (forward): \$(tail -1 run-$f-forward.txt)\""
-  done
+  for f in "${forward[@]}"; do emit_run "$f" --filter forward; done
   if [ "$mode" = live ]; then
     echo "'$repo/tests/hil_golden/check.sh' live '$hil' '$daemon' '$work/golden' || fail=1"
   fi
