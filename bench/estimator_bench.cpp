@@ -7,6 +7,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <random>
 #include <string>
 #include <vector>
@@ -15,7 +16,9 @@ namespace {
 
 using namespace gyroless;
 
-// A pool of noisy rocket-like samples at omega t = k pi, so each call sees fresh data.
+// A pool of noisy rocket-like samples at omega t = k pi, so each call sees fresh data: spin
+// decaying from 94 rad/s and a 9.5 Hz coning of 4 and 3 rad/s, with alpha = dw/dt (the motion
+// filter's model holds, as on a real body).
 std::vector<ClusterSample> make_samples(const ClusterGeometry& g, std::size_t n, double dt) {
   std::mt19937_64 rng(42);
   std::normal_distribution<double> noise(0.0, 0.49);
@@ -25,8 +28,8 @@ std::vector<ClusterSample> make_samples(const ClusterGeometry& g, std::size_t n,
     s.t = static_cast<double>(i) * dt;
     s.phase_rad = g.phase_at(s.t);
     const Vec3 w(94.0 - s.t, 4.0 * std::sin(60 * s.t), -3.0 * std::cos(60 * s.t));
-    s.y = specific_force(sensor_kinematics(g, s.phase_rad), Vec3(30, -15, 20), w,
-                         Vec3(-20, 150, -80));
+    const Vec3 alpha(-1.0, 240.0 * std::cos(60 * s.t), 180.0 * std::sin(60 * s.t));
+    s.y = specific_force(sensor_kinematics(g, s.phase_rad), Vec3(30, -15, 20), w, alpha);
     for (int c = 0; c < kChannels; ++c) s.y[c] += noise(rng);
   }
   return out;
@@ -107,10 +110,12 @@ void BM_ForwardFilter(benchmark::State& state) {
   RateFilter filter(f);
   std::size_t i = 0;
   double t0 = 0.0;
+  std::int64_t opened = 0;
   for (auto _ : state) {
     Estimate e = in[i];
     e.t += t0;  // time keeps advancing across laps of the pool
     FilteredEstimate out = filter.update(e);
+    opened += out.inflation > 1.0 ? 1 : 0;
     benchmark::DoNotOptimize(out);
     if (++i == in.size()) {
       i = 0;
@@ -118,6 +123,10 @@ void BM_ForwardFilter(benchmark::State& state) {
     }
   }
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
+  // The share of steps whose process noise was opened (a motion the model does not follow);
+  // on this smooth motion it should be the false-alarm rate, not a cost.
+  state.counters["opened"] = benchmark::Counter(static_cast<double>(opened) /
+                                                static_cast<double>(std::max<std::int64_t>(1, state.iterations())));
 }
 BENCHMARK(BM_ForwardFilter);
 

@@ -7,8 +7,13 @@
 //   Q(dt)_ab = q dt^(7 - la - lb) / ((3 - la)! (3 - lb)! (7 - la - lb)),
 // where la is the derivative order of entry a (phi 0, w 1, alpha 2, j 3) on the same axis, and
 // 0 between axes: the covariance of the 3-fold integrated white noise.
-// Measurement: z = (w, alpha) of the estimate, R its covariance, H selects entries 1-6. The
-// update is the Kalman update in Joseph form.
+// Measurement: z = (w, alpha) of the estimate, R its covariance, H selects entries 1-6.
+// The arithmetic uses the structure (the hot path of a live daemon, emulated slowly in a
+// guest): F P F^T as row and column operations of the chain (about 250 multiplications, not
+// 2 000), and the update from one Cholesky factor L of S = H P H^T + R: with W = L^-1 H P and
+// v = L^-1 nu,  NIS = v^T v,  x += W^T v,  P -= W^T W,  the optimal-gain update
+// P - K S K^T (K = P H^T S^-1), symmetric by construction. The Joseph form equals it for the
+// optimal gain; the test Filter.StructuredUpdateIsTheTextbookKalmanUpdate holds it to that.
 // Innovation consistency: NIS = nu^T S^-1 nu (chi^2, 6 dof on a correct model). Above its
 // innovation_false_alarm point, the process noise of this step is scaled by the smallest
 // lambda (a power of 2, up to 2^80) that brings NIS back to that point: a spin-up or a kick
@@ -33,7 +38,6 @@ namespace {
 
 using Vec10 = RateFilter::Vec10;
 using Mat10 = RateFilter::Mat10;
-using Mat106 = Eigen::Matrix<double, 10, 6>;
 
 constexpr int kPhi = 0, kW = 1, kAlpha = 4, kJerk = 7;
 /// Largest opening of the process noise, as a power of 2 (2^80 ~ 1e24: from a steady state it
@@ -51,11 +55,58 @@ Vec6 measurement_of(const Estimate& m) noexcept {
 
 Mat6 symmetric(const Mat6& c) noexcept { return 0.5 * (c + c.transpose()); }
 
-/// nu^T S^-1 nu, or +inf when S is not positive definite.
-double mahalanobis(const Mat6& s, const Vec6& nu) noexcept {
-  const Eigen::LLT<Mat6> llt(s);
+/// b := L^-1 b, L the lower triangle of a Cholesky factorisation's matrixLLT().
+template <int Cols>
+void forward_substitute(const Mat6& l, Eigen::Matrix<double, 6, Cols>& b) noexcept {
+  for (int i = 0; i < 6; ++i) {
+    for (int k = 0; k < i; ++k) b.row(i) -= l(i, k) * b.row(k);
+    b.row(i) /= l(i, i);
+  }
+}
+
+/// nu^T S^-1 nu with v = L^-1 nu kept, or +inf when S is not positive definite.
+double mahalanobis(Eigen::LLT<Mat6>& llt, const Mat6& s, const Vec6& nu, Vec6& v) noexcept {
+  llt.compute(s);
   if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
-  return nu.dot(llt.solve(nu));
+  v = nu;
+  forward_substitute(llt.matrixLLT(), v);
+  return v.squaredNorm();
+}
+
+double mahalanobis(const Mat6& s, const Vec6& nu) noexcept {
+  Eigen::LLT<Mat6> llt;
+  Vec6 v;
+  return mahalanobis(llt, s, nu, v);
+}
+
+/// F x over dt, by the chain (transition() is F itself).
+Vec10 predict_state(const Vec10& x, double dt) noexcept {
+  const double h = 0.5 * dt * dt;
+  Vec10 out = x;
+  out[kPhi] += dt * x[kW] + h * x[kAlpha] + (dt * h / 3.0) * x[kJerk];
+  for (int a = 0; a < 3; ++a) {
+    out[kW + a] += dt * x[kAlpha + a] + h * x[kJerk + a];
+    out[kAlpha + a] += dt * x[kJerk + a];
+  }
+  return out;
+}
+
+/// F P F^T over dt, by rows (F P) then columns ((F P) F^T), symmetrised.
+Mat10 predict_covariance(const Mat10& p, double dt) noexcept {
+  const double h = 0.5 * dt * dt, c = dt * h / 3.0;
+  Mat10 a = p;  // rows: each new row from the old rows below it in the chain
+  a.row(kPhi) += dt * p.row(kW) + h * p.row(kAlpha) + c * p.row(kJerk);
+  for (int i = 0; i < 3; ++i) {
+    a.row(kW + i) += dt * p.row(kAlpha + i) + h * p.row(kJerk + i);
+    a.row(kAlpha + i) += dt * p.row(kJerk + i);
+  }
+  Mat10 b = a;  // columns, likewise
+  b.col(kPhi) += dt * a.col(kW) + h * a.col(kAlpha) + c * a.col(kJerk);
+  for (int i = 0; i < 3; ++i) {
+    b.col(kW + i) += dt * a.col(kAlpha + i) + h * a.col(kJerk + i);
+    b.col(kAlpha + i) += dt * a.col(kJerk + i);
+  }
+  return 0.5 * (b + b.transpose());
 }
 
 /// The measurement with the opposite global sign of w: (-w, alpha), and the cross covariance
@@ -199,10 +250,13 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   }
 
   const double dt = m.t - t_;
-  const Mat10 f = transition(dt);
-  const Vec10 x_pred = f * x_;
-  const Mat10 fpf = f * p_ * f.transpose();
-  const Mat10 q = process_noise(dt, q_);
+  const Vec10 x_pred = predict_state(x_, dt);
+  const Mat10 fpf = predict_covariance(p_, dt);
+  if (dt != q_dt_) {  // the sample period is nearly always the last one's
+    q_dt_ = dt;
+    q_step_ = process_noise(dt, q_);
+  }
+  const Mat10& q = q_step_;
   // Start again from this estimate (with the sign chosen so far), the roll angle predicted
   // across the step.
   const auto restart = [&]() noexcept {
@@ -221,18 +275,18 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     return restart();  // a long gap
   }
 
-  const auto innovation = [&](const Mat10& p_pred, Vec6& nu, Mat6& s) noexcept {
-    nu = z - x_pred.segment<6>(kW);
-    s = p_pred.block<6, 6>(kW, kW) + r;
-    return mahalanobis(s, nu);
+  // The innovation nu, the Cholesky factor of its covariance S and v = L^-1 nu; NIS = |v|^2.
+  Eigen::LLT<Mat6> llt;
+  Vec6 v;
+  const auto innovation = [&](const Mat10& p_pred) noexcept {
+    const Vec6 nu = z - x_pred.segment<6>(kW);
+    return mahalanobis(llt, p_pred.block<6, 6>(kW, kW) + r, nu, v);
   };
   Mat10 p_pred = fpf + q;
-  Vec6 nu;
-  Mat6 s;
-  double nis = innovation(p_pred, nu, s);
-  {
-    // The other sign: chosen freely where the data cannot fix it; a restart where they do and
-    // only it explains the data.
+  double nis = innovation(p_pred);
+  // The other sign: chosen freely where the data cannot fix it; a restart where they do and
+  // only it explains the data (which it can only do where this sign's innovation is alarming).
+  if (ambiguous || nis > nis_limit_) {
     Vec6 z_flip = z;
     Mat6 r_flip = r;
     flip_sign(z_flip, r_flip);
@@ -242,7 +296,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
       if (ambiguous) {
         z = z_flip;
         r = r_flip;
-        nis = innovation(p_pred, nu, s);
+        nis = innovation(p_pred);
       } else if (nis > nis_limit_) {
         return restart();  // the filter's sign was wrong
       }
@@ -253,20 +307,18 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   double opening = std::max(1.0, 0.5 * opening_);
   if (opening > 1.0) {
     p_pred = fpf + opening * q;
-    nis = innovation(p_pred, nu, s);
+    nis = innovation(p_pred);
   }
   if (nis > nis_limit_) {
     // The motion left the model: the smallest opening 2^k of this step's process noise that
     // makes the innovation consistent (bisection on k).
     int lo = std::ilogb(opening), hi = kMaxOpening;
-    Vec6 nu_k;
-    Mat6 s_k;
-    if (innovation(fpf + std::ldexp(1.0, hi) * q, nu_k, s_k) > kOpenedNis) {
+    if (innovation(fpf + std::ldexp(1.0, hi) * q) > kOpenedNis) {
       return restart();  // not even that: the model has nothing to say about this estimate
     }
     while (hi - lo > 1) {
       const int mid = (lo + hi) / 2;
-      if (innovation(fpf + std::ldexp(1.0, mid) * q, nu_k, s_k) > kOpenedNis) {
+      if (innovation(fpf + std::ldexp(1.0, mid) * q) > kOpenedNis) {
         lo = mid;
       } else {
         hi = mid;
@@ -274,19 +326,16 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     }
     opening = std::ldexp(1.0, hi);
     p_pred = fpf + opening * q;
-    nis = innovation(p_pred, nu, s);
+    nis = innovation(p_pred);
   }
+  if (!std::isfinite(nis)) return restart();  // S not positive definite
 
-  const Eigen::LLT<Mat6> llt(s);
-  if (llt.info() != Eigen::Success) return restart();
-  // K = P H^T S^-1; Joseph form P = (I - K H) P (I - K H)^T + K R K^T.
-  const Mat106 pht = p_pred.middleCols<6>(kW);
-  const Mat106 k = llt.solve(pht.transpose()).transpose();
-  x_ = x_pred + k * nu;
-  Mat10 ikh = Mat10::Identity();
-  ikh.middleCols<6>(kW) -= k;
-  p_ = ikh * p_pred * ikh.transpose() + k * r * k.transpose();
-  p_ = 0.5 * (p_ + p_.transpose());
+  // W = L^-1 H P (the factor of this innovation); x += W^T v, P -= W^T W.
+  Eigen::Matrix<double, 6, 10> w = p_pred.middleRows<6>(kW);
+  forward_substitute(llt.matrixLLT(), w);
+  x_ = x_pred + w.transpose() * v;
+  p_ = p_pred;
+  p_.noalias() -= w.transpose().lazyProduct(w);
   t_ = m.t;
   step_ = Step{m.t, false, dt, opening * q_, x_, p_};
   opening_ = opening;

@@ -337,6 +337,48 @@ TEST(Filter, RollSigmaGrowsAsTheIntegratedRateVariance) {
   EXPECT_GT(sigma2[1], sigma2[0]);
 }
 
+TEST(Filter, StructuredUpdateIsTheTextbookKalmanUpdate) {
+  // Every fused step of a coning flight (openings included) against the dense textbook step
+  // from the previous state: x- = F x, P- = F P F^T + Q(dt, q of the step), K = P- H^T S^-1,
+  // x = x- + K nu, P = (I - K H) P- (I - K H)^T + K R K^T (Joseph). The filter's structured
+  // arithmetic must agree to rounding: 1e-9 of each entry's scale sqrt(P_ii P_jj).
+  Flight flight;
+  flight.events = true;  // a spin-up and a kick: opened steps too
+  const Flown run = fly(flight, 1, 800, 13);
+  RateFilter filter(defaults(FilterMode::kForward));
+  int compared = 0, opened = 0;
+  for (const Estimate& e : run.per_sample) {
+    const RateFilter::Vec10 x0 = filter.state();
+    const RateFilter::Mat10 p0 = filter.covariance();
+    const bool was_started = filter.initialised();
+    const FilteredEstimate out = filter.update(e);
+    if (!was_started || !filter.last_fused() || filter.last_step().reset) continue;
+    const RateFilter::Step& step = filter.last_step();
+    const RateFilter::Mat10 f = RateFilter::transition(step.dt);
+    const RateFilter::Vec10 xp = f * x0;
+    const RateFilter::Mat10 pp = f * p0 * f.transpose() + RateFilter::process_noise(step.dt, step.q);
+    Eigen::Matrix<double, 6, 10> h = Eigen::Matrix<double, 6, 10>::Zero();
+    h.middleCols<6>(1).setIdentity();
+    Vec6 z;
+    z << e.w, e.alpha;
+    const Mat6 s = h * pp * h.transpose() + e.cov;
+    const Eigen::Matrix<double, 10, 6> k = pp * h.transpose() * s.inverse();
+    const RateFilter::Vec10 x = xp + k * (z - h * xp);
+    const RateFilter::Mat10 ikh = RateFilter::Mat10::Identity() - k * h;
+    const RateFilter::Mat10 p = ikh * pp * ikh.transpose() + k * e.cov * k.transpose();
+    for (int i = 0; i < 10; ++i) {
+      EXPECT_NEAR(filter.state()[i], x[i], 1e-9 * std::sqrt(p(i, i))) << "t " << e.t << " x" << i;
+      for (int j = 0; j < 10; ++j)
+        EXPECT_NEAR(filter.covariance()(i, j), p(i, j), 1e-9 * std::sqrt(p(i, i) * p(j, j)))
+            << "t " << e.t << " P" << i << "," << j;
+    }
+    ++compared;
+    opened += out.inflation > 1.0 ? 1 : 0;
+  }
+  EXPECT_GT(compared, 700);
+  EXPECT_GT(opened, 0);  // the opened arithmetic was compared too
+}
+
 TEST(Filter, ProcessNoiseIsTheIntegratedWhiteSnap) {
   // Q(dt) = integral over [0, dt] of F(s) G q G^T F(s)^T ds, G the snap input on the jerks:
   // the closed form against a Simpson quadrature.

@@ -118,6 +118,8 @@ class RateFilter {
   Step step_;
   bool fused_{false};
   double opening_{1.0};        // the last step's opening of the process noise
+  double q_dt_{-1.0};          // the step q_step_ = process_noise(q_dt_, q_) is for
+  Mat10 q_step_{Mat10::Zero()};
 };
 
 /// The fixed-interval smoother: feed every estimate of a recording with add(), then smooth().
