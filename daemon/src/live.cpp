@@ -693,8 +693,9 @@ void Live::reload() {
   ++counters_.reloads;
   // The tick follows the new stale timeout and health period.
   const double tick = arm_tick();
-  log_.info("reload: {} with {} cluster(s), method {}, {}; tick {} ms", options_.config_path,
-            config_.clusters.size(), to_string(config_.method), describe_ports(), tick * 1e3);
+  log_.info("reload: {} with {} cluster(s), method {}, filter {}, {}; tick {} ms",
+            options_.config_path, config_.clusters.size(), to_string(config_.method),
+            to_string(config_.filter.mode), describe_ports(), tick * 1e3);
   set_status("reloaded: " + describe_ports());
   notifier_.ready();
 }
@@ -794,10 +795,10 @@ int Live::run() {
   const double tick = arm_tick();
   next_stats_ = monotonic_s() + config_.daemon.stats_period_s;
 
-  log_.info("live: {} cluster(s), method {}, fusion {}, {}; deadline {} s, stale {} s, output "
-            "every {} estimate(s), tick {} ms",
+  log_.info("live: {} cluster(s), method {}, fusion {}, filter {}, {}; deadline {} s, stale {} s, "
+            "output every {} estimate(s), tick {} ms",
             config_.clusters.size(), to_string(config_.method), to_string(config_.fusion.method),
-            describe_ports(), config_.can.deadline_s, config_.can.stale_timeout_s,
+            to_string(config_.filter.mode), describe_ports(), config_.can.deadline_s, config_.can.stale_timeout_s,
             config_.can.output_every, tick * 1e3);
   notifier_.ready();
   set_status("starting: " + describe_ports());

@@ -84,6 +84,15 @@ start_capture() {
   for _ in $(seq 1200); do [ "$(receivers)" -ge $((before + 2)) ] && return 0; sleep 0.05; done
   echo "candump did not bind its socket"; return 1
 }
+# wait_published LOG N [WHAT]: until candump's LOG holds N rate-state frames of node 1 (the
+# daemon has estimated what was played so far). Bounded (60 s).
+wait_published() {
+  for _ in $(seq 1200); do
+    [ "$(grep -c " 03300001##" "$1" 2>/dev/null)" -ge "$2" ] && return 0
+    sleep 0.05
+  done
+  echo "timed out waiting for $2 rate-state frames (${3:-}) in $1"; return 1
+}
 # stop_capture NAME: after the daemon NAME has exited, every frame it sent is in candump's
 # queue (vcan delivers at send time). Wait until candump has written them all: as many
 # rate-state frames as the daemon's final counters say it published, then the last health
