@@ -191,8 +191,7 @@ void Engine::estimated(const Estimate* e, double now, std::int64_t started_ns) n
 void Engine::publish(const Estimate& e, double now, const double* roll_rad) noexcept {
   std::array<can::Frame, can::RateOutput::kMaxFrames> frames;
   const std::size_t k = rates_.encode(e, frames, roll_rad);
-  sink_.begin_burst();
-  for (std::size_t i = 0; i < k; ++i) sink_.send(frames[i]);
+  sink_.send_burst(std::span<const can::Frame>(frames.data(), k));
   ++counters_.published;
   have_published_ = true;
   last_quality_ = e.quality;

@@ -193,6 +193,7 @@ class Live final : public OutputSink, public EngineObserver {
   // OutputSink
   void begin_burst() noexcept override { burst_deadline_ns_ = monotonic_ns() + kSendBudgetNs; }
   void send(const can::Frame& frame) noexcept override;
+  void send_burst(std::span<const can::Frame> frames) noexcept override;
   // EngineObserver
   void cluster_stale(std::size_t index, std::uint16_t id, bool stale) noexcept override;
   void rejected(std::uint16_t cluster, can::Reject why) noexcept override;
@@ -386,6 +387,21 @@ void Live::send(const can::Frame& frame) noexcept {
       return;
     }
   }
+}
+
+void Live::send_burst(std::span<const can::Frame> frames) noexcept {
+  if (!output_.up) {
+    counters_.send_errors += frames.size();
+    return;
+  }
+  // One sendmmsg for the output's frames (in a guest, or on a busy core, the system calls are
+  // most of the daemon's cost); the frame the kernel refused and those after it go through
+  // send(), with its retry budget, its drop and error counts and its link-down handling.
+  const socketcan::SendManyResult r = output_.sock.send_many(frames);
+  counters_.frames_out += r.sent;
+  if (r.sent == frames.size()) return;
+  begin_burst();
+  for (std::size_t i = r.sent; i < frames.size(); ++i) send(frames[i]);
 }
 
 void Live::cluster_stale(std::size_t /*index*/, std::uint16_t id, bool stale) noexcept {

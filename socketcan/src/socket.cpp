@@ -13,6 +13,8 @@
 #include <net/if.h>
 #include <poll.h>
 #include <sys/ioctl.h>
+#include <sys/socket.h>
+#include <sys/uio.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -432,21 +434,64 @@ int Socket::take_socket_error() noexcept {
   return err;
 }
 
-SendResult Socket::send(const can::Frame& frame) noexcept {
+namespace {
+
+/// A refused send: ENOBUFS / EAGAIN are a full queue (retry), anything else an error.
+SendResult refused(int e) noexcept {
   SendResult r;
-  if (fd_ < 0) {
-    r.status = SendStatus::kError;
-    r.errnum = EBADF;
-    return r;
-  }
-  const canfd_frame raw = can::to_socketcan(frame);
-  const std::size_t size = frame.fd ? CANFD_MTU : CAN_MTU;
-  const ssize_t n = ::send(fd_, &raw, size, MSG_DONTWAIT | MSG_NOSIGNAL);
-  if (n == static_cast<ssize_t>(size)) return r;
-  const int e = n < 0 ? errno : EIO;
   r.errnum = e;
   r.status = (e == ENOBUFS || e == EAGAIN || e == EWOULDBLOCK) ? SendStatus::kWouldBlock
                                                                : SendStatus::kError;
+  return r;
+}
+
+}  // namespace
+
+SendResult Socket::send(const can::Frame& frame) noexcept {
+  if (fd_ < 0) return refused(EBADF);
+  const canfd_frame raw = can::to_socketcan(frame);
+  const std::size_t size = frame.fd ? CANFD_MTU : CAN_MTU;
+  const ssize_t n = ::send(fd_, &raw, size, MSG_DONTWAIT | MSG_NOSIGNAL);
+  if (n == static_cast<ssize_t>(size)) return SendResult{};
+  return refused(n < 0 ? errno : EIO);
+}
+
+SendManyResult Socket::send_many(std::span<const can::Frame> frames) noexcept {
+  SendManyResult r;
+  if (frames.empty()) return r;
+  if (fd_ < 0) {
+    r.failure = refused(EBADF);
+    return r;
+  }
+  std::array<canfd_frame, kSendBatch> raw;
+  std::array<iovec, kSendBatch> iov;
+  std::array<mmsghdr, kSendBatch> msgs;
+  while (r.sent < frames.size()) {
+    const std::size_t n = std::min(kSendBatch, frames.size() - r.sent);
+    for (std::size_t i = 0; i < n; ++i) {
+      const can::Frame& f = frames[r.sent + i];
+      raw[i] = can::to_socketcan(f);
+      iov[i] = iovec{&raw[i], f.fd ? CANFD_MTU : CAN_MTU};
+      msgs[i] = mmsghdr{};
+      msgs[i].msg_hdr.msg_iov = &iov[i];
+      msgs[i].msg_hdr.msg_iovlen = 1;
+    }
+    // After a partial send the kernel drops the next message's error; the next call, which
+    // starts at that message, reports it.
+    const int k = ::sendmmsg(fd_, msgs.data(), static_cast<unsigned>(n), MSG_DONTWAIT | MSG_NOSIGNAL);
+    if (k <= 0) {
+      r.failure = refused(k < 0 ? errno : EAGAIN);
+      return r;
+    }
+    for (int i = 0; i < k; ++i) {
+      if (msgs[static_cast<std::size_t>(i)].msg_len != iov[static_cast<std::size_t>(i)].iov_len) {
+        r.sent += static_cast<std::size_t>(i);
+        r.failure = refused(EIO);
+        return r;
+      }
+    }
+    r.sent += static_cast<std::size_t>(k);
+  }
   return r;
 }
 

@@ -114,6 +114,12 @@ TEST(SocketCanSocket, DefaultSocketIsClosedAndSafe) {
   const auto r = s.send(can::Frame{});
   EXPECT_EQ(r.status, SendStatus::kError);
   EXPECT_EQ(r.errnum, EBADF);
+  const std::array<can::Frame, 3> frames{};
+  const auto m = s.send_many(frames);
+  EXPECT_EQ(m.sent, 0u);
+  EXPECT_EQ(m.failure.status, SendStatus::kError);
+  EXPECT_EQ(m.failure.errnum, EBADF);
+  EXPECT_TRUE(s.send_many({}).failure.ok());  // nothing to send: nothing failed
   s.close();
   Socket moved = std::move(s);
   EXPECT_FALSE(moved.is_open());

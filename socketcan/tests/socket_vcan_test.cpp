@@ -114,6 +114,35 @@ TEST(Vcan, FiltersTimestampsAndFlags) {
   EXPECT_EQ(rx.receive(got).count, 0u);  // nothing else arrived
 }
 
+TEST(Vcan, SendManySendsEveryFrameInOrder) {
+  // More frames than one sendmmsg batch, FD and classic mixed: all arrive, in order, intact.
+  REQUIRE_VCAN();
+  auto rx = open_or_die(Options{});
+  auto tx = open_or_die(send_only());
+  std::array<can::Frame, Socket::kSendBatch + 5> frames{};
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    if (i % 3 == 2) {
+      frames[i].id = 0x100 + static_cast<std::uint32_t>(i);
+      frames[i].len = 8;
+      frames[i].data[0] = static_cast<std::uint8_t>(i);
+    } else {
+      frames[i] = fd_frame(0x18000000u + static_cast<std::uint32_t>(i), static_cast<std::uint8_t>(i));
+    }
+  }
+  const SendManyResult r = tx.send_many(frames);
+  ASSERT_EQ(r.sent, frames.size()) << "errno " << r.failure.errnum;
+  EXPECT_TRUE(r.failure.ok());
+  std::array<ReceivedFrame, 64> got{};
+  std::size_t n = 0;
+  while (n < frames.size()) {
+    const std::size_t k = receive_some(rx, std::span(got).subspan(n));
+    if (k == 0) break;
+    n += k;
+  }
+  ASSERT_EQ(n, frames.size());
+  for (std::size_t i = 0; i < n; ++i) EXPECT_TRUE(got[i].frame == frames[i]) << "frame " << i;
+}
+
 TEST(Vcan, TimestampingAndOwnMessages) {
   REQUIRE_VCAN();
   Options o;

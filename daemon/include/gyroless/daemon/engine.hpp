@@ -29,6 +29,7 @@
 #include "gyroless/pipeline/pipeline.hpp"
 
 #include <cstdint>
+#include <span>
 #include <vector>
 
 namespace gyroless {
@@ -77,6 +78,12 @@ class OutputSink {
   virtual void begin_burst() noexcept {}
   /// Sends one frame; counts it in `counters` (frames_out / frames_dropped / send_errors).
   virtual void send(const can::Frame& frame) noexcept = 0;
+  /// The frames of one output, in order, as one burst (a sink may send them with one system
+  /// call); counted like send(). By default begin_burst() and send() of each.
+  virtual void send_burst(std::span<const can::Frame> frames) noexcept {
+    begin_burst();
+    for (const can::Frame& f : frames) send(f);
+  }
 };
 
 /// Told about state changes, for logging (called from on_frame / on_tick).

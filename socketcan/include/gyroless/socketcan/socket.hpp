@@ -122,6 +122,13 @@ struct SendResult {
   bool ok() const noexcept { return status == SendStatus::kSent; }
 };
 
+/// What send_many() did: the frames that went out (the first `sent`, in order) and the
+/// result of the first one that did not (kSent when every frame went out).
+struct SendManyResult {
+  std::size_t sent{0};
+  SendResult failure;
+};
+
 struct OpenResult;
 
 class Socket {
@@ -157,6 +164,12 @@ class Socket {
   /// until `budget` has passed; then kWouldBlock (the caller counts a dropped frame). Never
   /// waits longer than `budget` (plus one system call).
   SendResult send_with_retry(const can::Frame& frame, std::chrono::nanoseconds budget) noexcept;
+  /// The frames in order, kSendBatch per sendmmsg(MSG_DONTWAIT) system call rather than one
+  /// write() each. Stops at the first frame the kernel refuses (ENOBUFS, a link gone, ...):
+  /// that frame and those after it were not sent (retry them with send_with_retry()). No
+  /// allocation.
+  SendManyResult send_many(std::span<const can::Frame> frames) noexcept;
+  static constexpr std::size_t kSendBatch = 16;
 
   /// The kernel's count of frames it dropped because this socket's receive queue was full, as
   /// last seen: on a received frame (SO_RXQ_OVFL) or by refresh_overflow().
