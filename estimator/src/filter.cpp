@@ -15,9 +15,11 @@
 // P - K S K^T (K = P H^T S^-1), symmetric by construction. The Joseph form equals it for the
 // optimal gain; the test Filter.StructuredUpdateIsTheTextbookKalmanUpdate holds it to that.
 // Innovation consistency: NIS = nu^T S^-1 nu (chi^2, 6 dof on a correct model). Above its
-// innovation_false_alarm point, the process noise of this step is scaled by the smallest
-// lambda (a power of 2, up to 2^80) that brings NIS back to that point: a spin-up or a kick
-// opens the filter for as long as the innovations say so, and it closes again by itself.
+// innovation_false_alarm point, the process noise of this step is opened, on the axes whose
+// own (w_a, alpha_a) innovation is alarming (chi^2, 2 dof; all three where none is alone),
+// by the smallest factor (a power of 2, up to 2^80) that brings NIS to its expectation: a
+// spin-up or a kick opens the filter on its axis for as long as the innovations say so, and
+// it closes again by itself; the other axes keep filtering.
 // Sign: the data of a sign-ambiguous estimate (fixed-only, cos ~ 0) do not tell w from -w, so
 // the filter takes the sign its prediction is nearer; an estimate whose sign is determined and
 // whose innovation only -w explains (the filter's rate has the wrong sign) restarts it.
@@ -28,6 +30,7 @@
 #include <Eigen/Cholesky>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -43,9 +46,12 @@ constexpr int kPhi = 0, kW = 1, kAlpha = 4, kJerk = 7;
 /// Largest opening of the process noise, as a power of 2 (2^80 ~ 1e24: from a steady state it
 /// lets alpha jump by 10^5 rad/s^2 in one 0.5 ms step).
 constexpr int kMaxOpening = 80;
-/// The opened step's innovation: its expectation (6 degrees of freedom), so that an opened
-/// filter follows the motion rather than trailing it at the edge of the alarm.
-constexpr double kOpenedNis = 6.0;
+/// The opened step's innovation on each opened axis (w_a, alpha_a: 2 degrees of freedom,
+/// expectation 2): a quarter of it, so that an opened filter follows the motion rather than
+/// trailing it. Chosen on the spin-up and kick of estimator/tests/filter_test.cpp over 24
+/// seeds (not the tests' seeds): the expectation itself (2) left the kick axis's alpha at
+/// 1.6x per-sample on the worst seed, a quarter at 1.37-1.50x.
+constexpr double kOpenedAxisNis = 0.5;
 
 Vec6 measurement_of(const Estimate& m) noexcept {
   Vec6 z;
@@ -109,6 +115,27 @@ Mat10 predict_covariance(const Mat10& p, double dt) noexcept {
   return 0.5 * (b + b.transpose());
 }
 
+/// Which body axis each state is on (phi, the integral of p, is on x's chain).
+constexpr int kAxisOf[10] = {0, 0, 1, 2, 0, 1, 2, 0, 1, 2};
+
+/// Q with axis a's chain scaled by o[a] (Q is zero across axes).
+Mat10 opened(const Mat10& q, const Vec3& o) noexcept {
+  Mat10 out = q;
+  for (int j = 0; j < 10; ++j)
+    for (int i = 0; i < 10; ++i) out(i, j) *= o[kAxisOf[i]];
+  return out;
+}
+
+/// The NIS of axis a alone: (nu_w_a, nu_alpha_a) against its 2x2 block of S (+inf when that
+/// block is not positive definite).
+double axis_nis(const Mat6& s, const Vec6& nu, int a) noexcept {
+  const double s11 = s(a, a), s12 = s(a, 3 + a), s22 = s(3 + a, 3 + a);
+  const double det = s11 * s22 - s12 * s12;
+  if (!(s11 > 0.0) || !(det > 0.0)) return std::numeric_limits<double>::infinity();
+  const double x = nu[a], y = nu[3 + a];
+  return (s22 * x * x - 2.0 * s12 * x * y + s11 * y * y) / det;
+}
+
 /// The measurement with the opposite global sign of w: (-w, alpha), and the cross covariance
 /// of w and alpha flipped with it.
 void flip_sign(Vec6& z, Mat6& r) noexcept {
@@ -134,7 +161,8 @@ const char* to_string(FilterMode m) noexcept {
 RateFilter::RateFilter(const FilterOptions& options) noexcept
     : options_(options),
       q_(options.jerk_radps3 * options.jerk_radps3 * 2.0 * std::numbers::pi * options.bandwidth_hz),
-      nis_limit_(chi2_threshold(6, options.innovation_false_alarm)) {}
+      nis_limit_(chi2_threshold(6, options.innovation_false_alarm)),
+      axis_nis_limit_(chi2_threshold(2, options.innovation_false_alarm)) {}
 
 Mat10 RateFilter::transition(double dt) noexcept {
   Mat10 f = Mat10::Identity();
@@ -150,6 +178,10 @@ Mat10 RateFilter::transition(double dt) noexcept {
 }
 
 Mat10 RateFilter::process_noise(double dt, double q) noexcept {
+  return process_noise(dt, Vec3::Constant(q));
+}
+
+Mat10 RateFilter::process_noise(double dt, const Vec3& q) noexcept {
   constexpr double kFactorial[4] = {1.0, 1.0, 2.0, 6.0};
   double power_of[8];
   power_of[0] = 1.0;
@@ -170,7 +202,7 @@ Mat10 RateFilter::process_noise(double dt, double q) noexcept {
       for (int b = 0; b < n; ++b) {
         const int power = 7 - order[a] - order[b];
         out(index[a], index[b]) =
-            q * power_of[power] / (kFactorial[3 - order[a]] * kFactorial[3 - order[b]] * power);
+            q[axis] * power_of[power] / (kFactorial[3 - order[a]] * kFactorial[3 - order[b]] * power);
       }
   }
   return out;
@@ -201,7 +233,7 @@ void RateFilter::start(const Estimate& m, bool keep_roll) noexcept {
   // The jerk is not measured: its prior is the vehicle's jerk amplitude.
   p_.block<3, 3>(kJerk, kJerk) = Mat3::Identity() * options_.jerk_radps3 * options_.jerk_radps3;
   t_ = m.t;
-  opening_ = 1.0;
+  opening_ = Vec3::Ones();
   initialised_ = true;
 }
 
@@ -244,7 +276,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   const bool ambiguous = (m.flags & kFlagSignAmbiguous) != 0;
   if (!initialised_) {
     start(m, false);
-    step_ = Step{m.t, true, 0.0, q_, x_, p_};
+    step_ = Step{m.t, true, 0.0, Vec3::Constant(q_), x_, p_};
     fused_ = true;
     return output(m, kFlagFilterReset, 1.0);
   }
@@ -266,7 +298,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     signed_m.w = z.head<3>();
     signed_m.cov = r;
     start(signed_m, true);
-    step_ = Step{m.t, true, dt, q_, x_, p_};
+    step_ = Step{m.t, true, dt, Vec3::Constant(q_), x_, p_};
     fused_ = true;
     return output(m, kFlagFilterReset, 1.0);
   };
@@ -304,28 +336,79 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   }
   // An opening persists, halving each step, unless the innovation asks for more: a motion
   // that left the model once (the start of a spin-up or kick) is still leaving it next step.
-  double opening = std::max(1.0, 0.5 * opening_);
-  if (opening > 1.0) {
-    p_pred = fpf + opening * q;
+  Vec3 opening = (0.5 * opening_).cwiseMax(1.0);
+  if (opening.maxCoeff() > 1.0) {
+    p_pred = fpf + opened(q, opening);
     nis = innovation(p_pred);
   }
   if (nis > nis_limit_) {
-    // The motion left the model: the smallest opening 2^k of this step's process noise that
-    // makes the innovation consistent (bisection on k).
-    int lo = std::ilogb(opening), hi = kMaxOpening;
-    if (innovation(fpf + std::ldexp(1.0, hi) * q) > kOpenedNis) {
+    // The motion left the model: on the axes that left it, the smallest opening 2^k of this
+    // step's process noise that makes the innovation consistent (bisection on k).
+    const Vec6 nu = z - x_pred.segment<6>(kW);
+    const Mat6 s_now = p_pred.block<6, 6>(kW, kW) + r;
+    bool alarming[3] = {};
+    int n_alarming = 0;
+    for (int a = 0; a < 3; ++a) {
+      alarming[a] = axis_nis(s_now, nu, a) > axis_nis_limit_;
+      n_alarming += alarming[a] ? 1 : 0;
+    }
+    const auto n_of = [](const bool (&axes)[3]) noexcept {
+      return (axes[0] ? 1 : 0) + (axes[1] ? 1 : 0) + (axes[2] ? 1 : 0);
+    };
+    // NIS of the (w_a, alpha_a) of the axes in `axes` alone.
+    const auto subset_nis = [&](const Mat10& p_pred_k, const bool (&axes)[3]) noexcept {
+      int idx[6], n = 0;
+      for (int a = 0; a < 3; ++a)
+        if (axes[a]) idx[n++] = a;
+      for (int a = 0; a < 3; ++a)
+        if (axes[a]) idx[n++] = 3 + a;
+      using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>;
+      using SmallVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1>;
+      Small sa(n, n);
+      SmallVec nua(n);
+      for (int i = 0; i < n; ++i) {
+        nua[i] = z[idx[i]] - x_pred[kW + idx[i]];
+        for (int j = 0; j < n; ++j) sa(i, j) = p_pred_k(kW + idx[i], kW + idx[j]) + r(idx[i], idx[j]);
+      }
+      const Eigen::LLT<Small> l(sa);
+      if (l.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
+      return nua.dot(l.solve(nua));
+    };
+    const auto open_on = [&](const bool (&axes)[3]) noexcept {
+      const auto at = [&](int k) noexcept {
+        Vec3 o = opening;
+        for (int a = 0; a < 3; ++a)
+          if (axes[a]) o[a] = std::max(o[a], std::ldexp(1.0, k));
+        return o;
+      };
+      double widest = 1.0;
+      for (int a = 0; a < 3; ++a)
+        if (axes[a]) widest = std::max(widest, opening[a]);
+      int lo = std::ilogb(widest), hi = kMaxOpening;
+      // The opened axes' own innovation (2 degrees of freedom per axis) down to a quarter of
+      // its expectation: what an event leaves in the prediction is lag, not noise, so the
+      // axis is opened past the point where its NIS merely looks consistent.
+      const auto consistent = [&](int k) noexcept {
+        return subset_nis(fpf + opened(q, at(k)), axes) <= kOpenedAxisNis * n_of(axes);
+      };
+      if (!consistent(hi)) return false;
+      while (hi - lo > 1) {
+        const int mid = (lo + hi) / 2;
+        if (!consistent(mid)) {
+          lo = mid;
+        } else {
+          hi = mid;
+        }
+      }
+      opening = at(hi);
+      return true;
+    };
+    constexpr bool kEveryAxis[3] = {true, true, true};
+    const bool opened_some = n_alarming > 0 && n_alarming < 3 && open_on(alarming);
+    if (!opened_some && !open_on(kEveryAxis)) {
       return restart();  // not even that: the model has nothing to say about this estimate
     }
-    while (hi - lo > 1) {
-      const int mid = (lo + hi) / 2;
-      if (innovation(fpf + std::ldexp(1.0, mid) * q) > kOpenedNis) {
-        lo = mid;
-      } else {
-        hi = mid;
-      }
-    }
-    opening = std::ldexp(1.0, hi);
-    p_pred = fpf + opening * q;
+    p_pred = fpf + opened(q, opening);
     nis = innovation(p_pred);
   }
   if (!std::isfinite(nis)) return restart();  // S not positive definite
@@ -340,7 +423,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   step_ = Step{m.t, false, dt, opening * q_, x_, p_};
   opening_ = opening;
   fused_ = true;
-  return output(m, 0u, opening);
+  return output(m, 0u, opening.maxCoeff());
 }
 
 }  // namespace gyroless

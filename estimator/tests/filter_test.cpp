@@ -215,6 +215,47 @@ TEST(Filter, FollowsASpinUpAndAKickWithoutLag) {
   }
 }
 
+TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
+  // The spin-up (p) and the kick (q) on 12 flights of other seeds, 1 and 2 clusters. On the
+  // event's own axis the filter can at best match per-sample ML on alpha (it changes by ~130
+  // of its sigmas per sample, which no jerk-random-walk model predicts): the limits
+  // (1.0x spin-up, 1.5x kick) must hold on the mean over the seeds, and no seed may be far
+  // over them. The other axes must keep filtering (opening is per axis): their mean ratio on
+  // alpha stays well below 1, near the steady state's ~0.5.
+  Flight flight;
+  flight.events = true;
+  for (const int clusters : {1, 2}) {
+    const int seeds = 12;
+    Vec6 mean[2] = {Vec6::Zero(), Vec6::Zero()}, worst[2] = {Vec6::Zero(), Vec6::Zero()};
+    for (int seed = 0; seed < seeds; ++seed) {
+      const Flown run = fly(flight, clusters, 1000, 2000 + static_cast<std::uint64_t>(seed));
+      const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
+      const double from[2] = {flight.spin_up_t, flight.kick_t};
+      const double to[2] = {flight.spin_up_t + flight.spin_up_s + 0.005, flight.kick_t + flight.kick_s + 0.005};
+      for (int e = 0; e < 2; ++e) {
+        const Vec6 ratio = rms(run, fwd, from[e], to[e]).cwiseQuotient(rms(run, run.per_sample, from[e], to[e]));
+        mean[e] += ratio / seeds;
+        worst[e] = worst[e].cwiseMax(ratio);
+      }
+    }
+    const struct { const char* name; int axis; double limit; } events[2] = {{"spin-up", 0, 1.0}, {"kick", 1, 1.5}};
+    for (int e = 0; e < 2; ++e) {
+      for (int c = 0; c < 6; ++c) {
+        EXPECT_LE(mean[e][c], events[e].limit) << clusters << " clusters, " << events[e].name << ", component " << c;
+        EXPECT_LE(worst[e][c], events[e].limit * 1.1) << clusters << " clusters, " << events[e].name << ", component " << c;
+      }
+      for (int a = 0; a < 3; ++a) {
+        if (a == events[e].axis) continue;
+        EXPECT_LE(mean[e][3 + a], 0.75) << clusters << " clusters, " << events[e].name << ": alpha of quiet axis " << a;
+      }
+      std::printf("%d clusters, %s over %d seeds: forward / per-sample mean %.3f %.3f %.3f | %.3f %.3f %.3f, "
+                  "worst %.3f %.3f %.3f | %.3f %.3f %.3f\n", clusters, events[e].name, seeds,
+                  mean[e][0], mean[e][1], mean[e][2], mean[e][3], mean[e][4], mean[e][5],
+                  worst[e][0], worst[e][1], worst[e][2], worst[e][3], worst[e][4], worst[e][5]);
+    }
+  }
+}
+
 TEST(Filter, ForwardIsCausal) {
   // Its output for the first N samples is the same, bit for bit, whether later samples exist.
   const Flown run = fly(Flight{}, 1, 600, 5);

@@ -57,7 +57,8 @@ struct FilteredEstimate {
                             // (| kFlagFilterReset); the input itself where it was not usable
   double roll_rad{0.0};     // integrated roll angle since start or reset_roll() (rad)
   double roll_sigma_rad{0.0};
-  double inflation{1.0};    // factor the process noise of this step was opened by (1: none)
+  double inflation{1.0};    // largest factor the process noise of this step was opened by on
+                            // an axis (1: none)
 };
 
 /// The causal filter.
@@ -85,13 +86,13 @@ class RateFilter {
   const Mat10& covariance() const noexcept { return p_; }
 
   /// What one fused step was, for the smoother: the updated state and covariance, and the
-  /// transition that led to it (over dt, with snap density q, the opened one where the
-  /// innovation asked for it). The prediction is recomputed from these.
+  /// transition that led to it (over dt, with snap density q per body axis, opened on the
+  /// axes where the innovation asked for it). The prediction is recomputed from these.
   struct Step {
     double t{0.0};
     bool reset{false};  // the filter (re)started here: no transition from the previous step
     double dt{0.0};
-    double q{0.0};
+    Vec3 q{Vec3::Zero()};
     Vec10 x{Vec10::Zero()};
     Mat10 p{Mat10::Zero()};
   };
@@ -99,10 +100,11 @@ class RateFilter {
   const Step& last_step() const noexcept { return step_; }
   bool last_fused() const noexcept { return fused_; }
 
-  /// The transition over dt and its process noise (white snap of density q), exposed for the
-  /// tests and the docs' derivation.
+  /// The transition over dt and its process noise (white snap of density q, or q[a] on body
+  /// axis a), exposed for the tests and the docs' derivation.
   static Mat10 transition(double dt) noexcept;
   static Mat10 process_noise(double dt, double q) noexcept;
+  static Mat10 process_noise(double dt, const Vec3& q) noexcept;
 
  private:
   void start(const Estimate& m, bool keep_roll) noexcept;
@@ -111,13 +113,14 @@ class RateFilter {
   FilterOptions options_;
   double q_{0.0};              // snap spectral density
   double nis_limit_{0.0};      // chi^2_6 point of innovation_false_alarm
+  double axis_nis_limit_{0.0}; // chi^2_2 point of innovation_false_alarm (one axis)
   bool initialised_{false};
   double t_{0.0};
   Vec10 x_{Vec10::Zero()};
   Mat10 p_{Mat10::Zero()};
   Step step_;
   bool fused_{false};
-  double opening_{1.0};        // the last step's opening of the process noise
+  Vec3 opening_{Vec3::Ones()}; // the last step's opening of the process noise, per axis
   double q_dt_{-1.0};          // the step q_step_ = process_noise(q_dt_, q_) is for
   Mat10 q_step_{Mat10::Zero()};
 };
