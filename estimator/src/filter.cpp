@@ -17,9 +17,9 @@
 // Innovation consistency: NIS = nu^T S^-1 nu (chi^2, 6 dof on a correct model). Above its
 // innovation_false_alarm point, the process noise of this step is opened, on the axes whose
 // own (w_a, alpha_a) innovation is alarming (chi^2, 2 dof; all three where none is alone),
-// by the smallest factor (a power of 2, up to 2^80) that brings NIS to its expectation: a
-// spin-up or a kick opens the filter on its axis for as long as the innovations say so, and
-// it closes again by itself; the other axes keep filtering.
+// by the smallest factor (a power of 2, up to 2^80) that brings those axes' own NIS to a
+// quarter of its expectation: a spin-up or a kick opens the filter on its axis for as long as
+// the innovations say so, and it closes again by itself; the other axes keep filtering.
 // Sign: the data of a sign-ambiguous estimate (fixed-only, cos ~ 0) do not tell w from -w, so
 // the filter takes the sign its prediction is nearer; an estimate whose sign is determined and
 // whose innovation only -w explains (the filter's rate has the wrong sign) restarts it.
@@ -30,7 +30,6 @@
 #include <Eigen/Cholesky>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
