@@ -814,8 +814,8 @@ int Live::run() {
   log_.info("live: {} cluster(s), method {}, fusion {}, filter {}, {}; deadline {} s, stale {} s, "
             "output every {} estimate(s), tick {} ms",
             config_.clusters.size(), to_string(config_.method), to_string(config_.fusion.method),
-            to_string(config_.filter.mode), describe_ports(), config_.can.deadline_s, config_.can.stale_timeout_s,
-            config_.can.output_every, tick * 1e3);
+            to_string(config_.filter.mode), describe_ports(), config_.can.deadline_s,
+            config_.can.stale_timeout_s, config_.can.output_every, tick * 1e3);
   notifier_.ready();
   set_status("starting: " + describe_ports());
   if (ping_period_ > 0.0) {

@@ -125,16 +125,6 @@ Mat10 opened(const Mat10& q, const Vec3& o) noexcept {
   return out;
 }
 
-/// The NIS of axis a alone: (nu_w_a, nu_alpha_a) against its 2x2 block of S (+inf when that
-/// block is not positive definite).
-double axis_nis(const Mat6& s, const Vec6& nu, int a) noexcept {
-  const double s11 = s(a, a), s12 = s(a, 3 + a), s22 = s(3 + a, 3 + a);
-  const double det = s11 * s22 - s12 * s12;
-  if (!(s11 > 0.0) || !(det > 0.0)) return std::numeric_limits<double>::infinity();
-  const double x = nu[a], y = nu[3 + a];
-  return (s22 * x * x - 2.0 * s12 * x * y + s11 * y * y) / det;
-}
-
 /// The measurement with the opposite global sign of w: (-w, alpha), and the cross covariance
 /// of w and alpha flipped with it.
 void flip_sign(Vec6& z, Mat6& r) noexcept {
@@ -343,18 +333,11 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   if (nis > nis_limit_) {
     // The motion left the model: on the axes that left it, the smallest opening 2^k of this
     // step's process noise that makes the innovation consistent (bisection on k).
-    const Vec6 nu = z - x_pred.segment<6>(kW);
-    const Mat6 s_now = p_pred.block<6, 6>(kW, kW) + r;
-    bool alarming[3] = {};
-    int n_alarming = 0;
-    for (int a = 0; a < 3; ++a) {
-      alarming[a] = axis_nis(s_now, nu, a) > axis_nis_limit_;
-      n_alarming += alarming[a] ? 1 : 0;
-    }
     const auto n_of = [](const bool (&axes)[3]) noexcept {
       return (axes[0] ? 1 : 0) + (axes[1] ? 1 : 0) + (axes[2] ? 1 : 0);
     };
-    // NIS of the (w_a, alpha_a) of the axes in `axes` alone.
+    // NIS of the (w_a, alpha_a) of the axes in `axes` alone (+inf where their block of S is
+    // not positive definite).
     const auto subset_nis = [&](const Mat10& p_pred_k, const bool (&axes)[3]) noexcept {
       int idx[6], n = 0;
       for (int a = 0; a < 3; ++a)
@@ -373,6 +356,12 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
       if (l.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
       return nua.dot(l.solve(nua));
     };
+    bool alarming[3] = {};
+    for (int a = 0; a < 3; ++a) {
+      const bool only_a[3] = {a == 0, a == 1, a == 2};
+      alarming[a] = subset_nis(p_pred, only_a) > axis_nis_limit_;
+    }
+    const int n_alarming = n_of(alarming);
     const auto open_on = [&](const bool (&axes)[3]) noexcept {
       const auto at = [&](int k) noexcept {
         Vec3 o = opening;
