@@ -183,11 +183,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         f.extended = buf[1] & 1;
         f.fd = buf[1] & 2;
         f.id = (buf[2] & 1) ? can::rate_state_id(buf[3]) : can::health_id(buf[3]);
+        if (buf[2] & 4) f.id = can::roll_state_id(buf[3]);
         if (buf[2] & 2) f.id = buf[4] | ((buf[5] & 7u) << 8);
         f.len = static_cast<std::uint8_t>(len > 64 ? 64 : len);
         std::memcpy(f.data.data(), buf, f.len);
         can::RateState rs;
         (void)can::decode_rate_state(f, rs);
+        can::RollState ro;
+        (void)can::decode_roll_state(f, ro);
         can::Health h;
         if (can::decode_health(f, h) == can::Reject::kNone) check(h.entry_count() <= 9);
         can::CanasMessage m;

@@ -60,5 +60,18 @@ inline float bits_float(std::uint32_t u) noexcept {
 }
 inline void put_f32le(std::uint8_t* p, float v) noexcept { put_u32le(p, float_bits(v)); }
 inline float get_f32le(const std::uint8_t* p) noexcept { return bits_float(get_u32le(p)); }
+inline void put_f64le(std::uint8_t* p, double v) noexcept {
+  std::uint64_t u = 0;
+  std::memcpy(&u, &v, sizeof u);
+  put_u32le(p, static_cast<std::uint32_t>(u & 0xFFFFFFFFu));
+  put_u32le(p + 4, static_cast<std::uint32_t>(u >> 32));
+}
+inline double get_f64le(const std::uint8_t* p) noexcept {
+  const std::uint64_t u = static_cast<std::uint64_t>(get_u32le(p)) |
+                          (static_cast<std::uint64_t>(get_u32le(p + 4)) << 32);
+  double v = 0.0;
+  std::memcpy(&v, &u, sizeof v);
+  return v;
+}
 
 }  // namespace gyroless::can::detail

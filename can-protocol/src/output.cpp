@@ -43,6 +43,18 @@ Reject check_fd(const Frame& f, FrameType type, std::uint8_t version) noexcept {
 
 float to_f32(double v) noexcept { return static_cast<float>(v); }
 
+// round(t * 1e6) modulo 2^32 (two's-complement wrap of the 64-bit count, negative times
+// too); 0 for a time that is not finite or out of range.
+std::uint32_t wire_timestamp(double t) noexcept {
+  if (!std::isfinite(t)) return 0;
+  const double us = std::nearbyint(t * 1e6);
+  if (!(std::abs(us) < 9.0e18)) return 0;
+  return static_cast<std::uint32_t>(static_cast<std::uint64_t>(static_cast<std::int64_t>(us)) &
+                                    0xFFFFFFFFu);
+}
+
+constexpr double kTwoPi = 6.283185307179586476925286766559;
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -81,13 +93,7 @@ RateState rate_state_from(const Estimate& e, std::uint16_t counter,
   s.clusters_configured = clusters_configured;
   s.counter = counter;
   s.flags = static_cast<std::uint16_t>(e.flags & 0xFFFFu);
-  if (std::isfinite(e.t)) {
-    const double us = std::nearbyint(e.t * 1e6);
-    // Two's-complement wrap of the 64-bit microsecond count (negative times too).
-    if (std::abs(us) < 9.0e18) {
-      s.timestamp_us = static_cast<std::uint32_t>(static_cast<std::uint64_t>(static_cast<std::int64_t>(us)) & 0xFFFFFFFFu);
-    }
-  }
+  s.timestamp_us = wire_timestamp(e.t);
   const bool usable = e.usable();
   const float nan = std::numeric_limits<float>::quiet_NaN();
   for (Eigen::Index j = 0; j < 3; ++j) {
@@ -138,6 +144,60 @@ Reject decode_rate_state(const Frame& f, RateState& out) noexcept {
     out.w_sigma[j] = detail::get_f32le(p + 36 + 4 * j);
     out.alpha_sigma[j] = detail::get_f32le(p + 48 + 4 * j);
   }
+  return Reject::kNone;
+}
+
+// ---------------------------------------------------------------------------------------------
+RollState roll_state_from(const Estimate& e, const RollValue& roll, std::uint16_t counter) noexcept {
+  RollState s;
+  s.quality = e.quality;
+  s.counter = counter;
+  s.flags = static_cast<std::uint16_t>(e.flags & 0xFFFFu);
+  s.timestamp_us = wire_timestamp(e.t);
+  if (e.usable() && std::isfinite(roll.rad) && std::isfinite(roll.sigma_rad)) {
+    s.roll = roll.rad;
+    s.roll_sigma = to_f32(roll.sigma_rad);
+    s.roll_wrapped = to_f32(std::remainder(roll.rad, kTwoPi));
+  } else {
+    s.roll = std::numeric_limits<double>::quiet_NaN();
+    s.roll_sigma = std::numeric_limits<float>::quiet_NaN();
+    s.roll_wrapped = std::numeric_limits<float>::quiet_NaN();
+  }
+  return s;
+}
+
+Frame make_roll_state(std::uint8_t node_id, const RollState& s) noexcept {
+  Frame f = fd_frame(roll_state_id(node_id));
+  std::uint8_t* p = f.data.data();
+  p[0] = s.version;
+  p[1] = static_cast<std::uint8_t>(s.quality);
+  detail::put_u16le(p + 2, s.counter);
+  detail::put_u16le(p + 4, s.flags);
+  detail::put_u32le(p + 8, s.timestamp_us);
+  detail::put_f32le(p + 12, s.roll_sigma);
+  detail::put_f64le(p + 16, s.roll);
+  detail::put_f32le(p + 24, s.roll_wrapped);
+  seal(f);
+  return f;
+}
+
+Reject decode_roll_state(const Frame& f, RollState& out) noexcept {
+  const Reject r = check_fd(f, FrameType::kRollState, kRollStateVersion);
+  if (r != Reject::kNone) return r;
+  const std::uint8_t* p = f.data.data();
+  if (p[1] > static_cast<std::uint8_t>(Quality::kInvalid)) return Reject::kBadField;
+  if (p[6] != 0 || p[7] != 0) return Reject::kBadField;
+  for (std::size_t i = 28; i < kCrcOffset; ++i) {
+    if (p[i] != 0) return Reject::kBadField;
+  }
+  out.version = p[0];
+  out.quality = static_cast<Quality>(p[1]);
+  out.counter = detail::get_u16le(p + 2);
+  out.flags = detail::get_u16le(p + 4);
+  out.timestamp_us = detail::get_u32le(p + 8);
+  out.roll_sigma = detail::get_f32le(p + 12);
+  out.roll = detail::get_f64le(p + 16);
+  out.roll_wrapped = detail::get_f32le(p + 24);
   return Reject::kNone;
 }
 
@@ -205,7 +265,7 @@ Reject decode_health(const Frame& f, Health& out) noexcept {
 
 // ---------------------------------------------------------------------------------------------
 std::size_t RateOutput::encode(const Estimate& e, std::span<Frame> out,
-                              const double* roll_rad) noexcept {
+                              const RollValue* roll) noexcept {
   if (out.size() < kMaxFrames) return 0;
   std::size_t n = 0;
   if (options_.send_canas && e.usable()) {
@@ -218,15 +278,21 @@ std::size_t RateOutput::encode(const Estimate& e, std::span<Frame> out,
                                   to_f32(values[i] * kRadToDeg));
       message_codes_[i] = static_cast<std::uint8_t>(message_codes_[i] + 1u);
     }
-    if (roll_rad != nullptr && std::isfinite(*roll_rad) && options_.canas.roll_angle != 0) {
+    if (roll != nullptr && std::isfinite(roll->rad) && options_.canas.roll_angle != 0) {
       out[n++] = make_canas_float(options_.canas.roll_angle, options_.node_id, roll_message_code_,
-                                  to_f32(*roll_rad * kRadToDeg));
+                                  to_f32(roll->rad * kRadToDeg));
       roll_message_code_ = static_cast<std::uint8_t>(roll_message_code_ + 1u);
     }
   }
+  const bool roll_state = roll != nullptr && options_.send_roll_state;
   if (options_.send_rate_state) {
     out[n++] = make_rate_state(options_.node_id,
                                rate_state_from(e, rate_state_counter_, options_.clusters_configured));
+  }
+  if (roll_state) {
+    out[n++] = make_roll_state(options_.node_id, roll_state_from(e, *roll, rate_state_counter_));
+  }
+  if (options_.send_rate_state || roll_state) {
     rate_state_counter_ = static_cast<std::uint16_t>(rate_state_counter_ + 1u);
   }
   return n;

@@ -121,6 +121,17 @@ void add_rate_state(std::vector<Entry>& out, std::uint8_t node, const can::RateS
   out.push_back({f, "rate-state", sig});
 }
 
+void add_roll_state(std::vector<Entry>& out, std::uint8_t node, const can::RollState& s) {
+  const can::Frame f = can::make_roll_state(node, s);
+  can::RollState d;
+  if (can::decode_roll_state(f, d) != can::Reject::kNone) std::abort();
+  out.push_back({f, "roll-state",
+                 {{"Version", d.version}, {"Quality", static_cast<double>(d.quality)},
+                  {"Counter", d.counter}, {"Flags", d.flags}, {"Reserved", 0},
+                  {"Timestamp", d.timestamp_us}, {"SigmaRoll", d.roll_sigma},
+                  {"Roll", d.roll}, {"RollWrapped", d.roll_wrapped}, {"Crc", crc_of(f)}}});
+}
+
 void add_health(std::vector<Entry>& out, std::uint8_t node, const can::Health& h) {
   const can::Frame f = can::make_health(node, h);
   can::Health d;
@@ -197,6 +208,16 @@ std::vector<Entry> make_entries() {
       if (n == 2) s.w = {std::numeric_limits<float>::quiet_NaN(), 0.0F, -0.0F};
       add_rate_state(out, node, s);
     }
+    for (int n = 0; n < 5; ++n) {
+      gyroless::Estimate e;
+      e.t = static_cast<double>(rng() % 100000) * 1e-3;
+      e.quality = static_cast<gyroless::Quality>(n % 3);
+      e.flags = static_cast<std::uint32_t>(rng());
+      // Many turns (float64 keeps them), negative, tiny, and NaN (invalid estimate).
+      const double rolls[5] = {6.0e6 + 0.123456789, -42.5, 1e-9, 3.0, 0.0};
+      can::RollValue r{rolls[n], 1e-3 * (n + 1)};
+      add_roll_state(out, node, can::roll_state_from(e, r, static_cast<std::uint16_t>(rng())));
+    }
     for (const int page : {0, 9, 18}) {
       const auto first = static_cast<std::uint8_t>(page);
       can::Health h;
@@ -217,7 +238,8 @@ std::vector<Entry> make_entries() {
   }
   const std::pair<std::uint16_t, const char*> canas[] = {
       {303, "BodyPitchRate"}, {304, "BodyRollRate"}, {305, "BodyYawRate"},
-      {1800, "BodyPitchAccel"}, {1801, "BodyRollAccel"}, {1802, "BodyYawAccel"}};
+      {1800, "BodyPitchAccel"}, {1801, "BodyRollAccel"}, {1802, "BodyYawAccel"},
+      {312, "BodyRollAngle"}};
   const float values[] = {0.0F, 1.0F, -1.5F, 123.456F, -98765.4F, 1e-7F};
   std::uint8_t code = 250;  // wraps past 255
   for (const auto& [id, name] : canas) {

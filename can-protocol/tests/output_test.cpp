@@ -1,5 +1,6 @@
-// Output frames: CANaerospace bytes exactly as the standard lays them out, the rate-state and
-// health frames' round trips and rejections, and the stateful encoders' counters.
+// Output frames: CANaerospace bytes exactly as the standard lays them out, the rate-state,
+// roll-state and health frames' round trips and rejections, and the stateful encoders'
+// counters.
 #include "gyroless/can/crc.hpp"
 #include "gyroless/can/ids.hpp"
 #include "gyroless/can/output.hpp"
@@ -104,33 +105,63 @@ TEST(RateOutput, SendsStandardRatesInDegreesAndCountsMessageCodes) {
 
 TEST(RateOutput, SendsTheFiltersRollAngleAsTheStandardBodyRollAngle) {
   // CANaerospace 312 "body roll angle", deg, roll right +, with its own message code, after
-  // the six rate messages; only when given one; never for an invalid estimate.
+  // the six rate messages; only when given one; never for an invalid estimate. The roll-state
+  // frame follows the rate-state frame with the same counter.
   RateOutputOptions o;
   o.node_id = 3;
   RateOutput out(o);
   std::array<Frame, RateOutput::kMaxFrames> frames;
   const Estimate e = good_estimate();
-  const double roll = 123.456;  // rad: many turns, not wrapped
+  const RollValue roll{123.456, 0.0125};  // rad: many turns, not wrapped
   for (int n = 0; n < 3; ++n) {
-    ASSERT_EQ(out.encode(e, frames, &roll), 8u);
+    ASSERT_EQ(out.encode(e, frames, &roll), 9u);
     CanasMessage m;
     ASSERT_EQ(decode_canas_float(frames[6], m), Reject::kNone);
     EXPECT_EQ(m.id, 312);
     EXPECT_EQ(m.node_id, 3);
     EXPECT_EQ(m.message_code, n);
-    EXPECT_EQ(be32(frames[6]), bits(static_cast<float>(roll * kDeg)));
+    EXPECT_EQ(be32(frames[6]), bits(static_cast<float>(roll.rad * kDeg)));
     RateState s;
-    EXPECT_EQ(decode_rate_state(frames[7], s), Reject::kNone);
+    ASSERT_EQ(decode_rate_state(frames[7], s), Reject::kNone);
+    RollState r;
+    ASSERT_EQ(decode_roll_state(frames[8], r), Reject::kNone);
+    EXPECT_EQ(frames[8].id, roll_state_id(3));
+    EXPECT_EQ(r.counter, s.counter);
+    EXPECT_EQ(r.counter, n);
+    EXPECT_EQ(r.timestamp_us, s.timestamp_us);
+    EXPECT_EQ(r.roll, roll.rad);  // float64 on the wire: exact
   }
-  EXPECT_EQ(out.encode(e, frames), 7u);  // no roll angle given: none sent
+  EXPECT_EQ(out.encode(e, frames), 7u);  // no roll angle given: neither roll frame
+  EXPECT_EQ(out.rate_state_counter(), 4);
   Estimate bad = e;
   bad.quality = Quality::kInvalid;
-  EXPECT_EQ(out.encode(bad, frames, &roll), 1u);  // fail-silent
-  const double nan = std::nan("");
-  EXPECT_EQ(out.encode(e, frames, &nan), 7u);
+  // Fail-silent on CANaerospace; the two gyroless frames say invalid.
+  ASSERT_EQ(out.encode(bad, frames, &roll), 2u);
+  RollState r;
+  ASSERT_EQ(decode_roll_state(frames[1], r), Reject::kNone);
+  EXPECT_EQ(r.quality, Quality::kInvalid);
+  EXPECT_TRUE(std::isnan(r.roll) && std::isnan(r.roll_sigma) && std::isnan(r.roll_wrapped));
+  const RollValue nan{std::nan(""), std::nan("")};
+  ASSERT_EQ(out.encode(e, frames, &nan), 8u);  // no 312 for an unknown angle; NaN roll state
+  ASSERT_EQ(decode_roll_state(frames[7], r), Reject::kNone);
+  EXPECT_TRUE(std::isnan(r.roll));
   o.canas.roll_angle = 0;  // switched off
   RateOutput off(o);
-  EXPECT_EQ(off.encode(e, frames, &roll), 7u);
+  EXPECT_EQ(off.encode(e, frames, &roll), 8u);
+  EXPECT_EQ(classify(frames[7]).type, FrameType::kRollState);
+  o.send_roll_state = false;
+  RateOutput no_frame(o);
+  EXPECT_EQ(no_frame.encode(e, frames, &roll), 7u);
+  EXPECT_EQ(classify(frames[6]).type, FrameType::kRateState);
+  // Without rate-state frames, the roll state still counts +1 per frame.
+  o.send_roll_state = true;
+  o.send_rate_state = false;
+  RateOutput roll_only(o);
+  for (int n = 0; n < 2; ++n) {
+    ASSERT_EQ(roll_only.encode(e, frames, &roll), 7u);
+    ASSERT_EQ(decode_roll_state(frames[6], r), Reject::kNone);
+    EXPECT_EQ(r.counter, n);
+  }
 }
 
 TEST(RateOutput, IsFailSilentOnCanAerospaceForInvalidEstimates) {
@@ -237,6 +268,80 @@ TEST(RateState, RejectsCorruption) {
 void reseal(Frame& f) {
   const std::uint32_t crc = e2e_crc(f.id, std::span<const std::uint8_t, 64>(f.data).first<60>());
   for (int i = 0; i < 4; ++i) f.data[static_cast<std::size_t>(60 + i)] = static_cast<std::uint8_t>(crc >> (8 * i));
+}
+
+
+TEST(RollState, RoundTripsAndMapsTheEstimate) {
+  const Estimate e = good_estimate();
+  const double turns = 1.0e6 * 2.0 * 3.14159265358979323846;  // a million turns: 6.3e6 rad
+  const RollState s = roll_state_from(e, RollValue{turns + 0.75, 0.003}, 0x1234);
+  EXPECT_EQ(s.quality, Quality::kDegraded);
+  EXPECT_EQ(s.flags, kFlagSignFromHint | kFlagDegraded);
+  EXPECT_EQ(s.timestamp_us, 12345678u);
+  EXPECT_FLOAT_EQ(s.roll_sigma, 0.003F);
+  // The wrapped angle keeps float32 resolution where the unwrapped one would not.
+  EXPECT_NEAR(s.roll_wrapped, 0.75, 1e-6);
+  EXPECT_FLOAT_EQ(roll_state_from(e, RollValue{-4.0, 0.0}, 0).roll_wrapped,
+                  static_cast<float>(-4.0 + 2.0 * 3.14159265358979323846));
+  const Frame f = make_roll_state(9, s);
+  EXPECT_TRUE(is_well_formed(f));
+  EXPECT_TRUE(f.fd && f.extended && (f.fd_flags & kFdFlagBrs));
+  EXPECT_EQ(f.id, 0x03310009u);
+  EXPECT_EQ(f.len, 64);
+  EXPECT_EQ(f.data[0], 1);
+  EXPECT_EQ(f.data[1], 1);
+  EXPECT_EQ(f.data[2], 0x34);
+  EXPECT_EQ(f.data[3], 0x12);
+  // Little-endian IEEE 754 binary64 at byte 16.
+  std::uint64_t u = 0;
+  const double v = turns + 0.75;
+  std::memcpy(&u, &v, 8);
+  for (std::size_t i = 0; i < 8; ++i) EXPECT_EQ(f.data[16 + i], static_cast<std::uint8_t>(u >> (8 * i)));
+  for (std::size_t i = 28; i < 60; ++i) EXPECT_EQ(f.data[i], 0) << i;
+  RollState d;
+  ASSERT_EQ(decode_roll_state(f, d), Reject::kNone);
+  EXPECT_EQ(d.counter, 0x1234);
+  EXPECT_EQ(d.flags, s.flags);
+  EXPECT_EQ(d.timestamp_us, s.timestamp_us);
+  EXPECT_EQ(d.roll, s.roll);
+  EXPECT_EQ(d.roll_sigma, s.roll_sigma);
+  EXPECT_EQ(d.roll_wrapped, s.roll_wrapped);
+  EXPECT_EQ(classify(f).type, FrameType::kRollState);
+  EXPECT_EQ(classify(f).source, 9);
+}
+
+TEST(RollState, RejectsCorruption) {
+  const Frame good = make_roll_state(1, roll_state_from(good_estimate(), RollValue{1.0, 0.1}, 7));
+  RollState d;
+  for (std::size_t bit = 0; bit < 512; ++bit) {
+    Frame f = good;
+    f.data[bit / 8] = static_cast<std::uint8_t>(f.data[bit / 8] ^ (1u << (bit % 8)));
+    const Reject r = decode_roll_state(f, d);
+    EXPECT_TRUE(r == Reject::kBadCrc || r == Reject::kUnknownVersion) << bit;
+  }
+  Frame f = good;
+  f.len = 32;
+  EXPECT_EQ(decode_roll_state(f, d), Reject::kWrongLength);
+  f = good;
+  f.fd = false;
+  EXPECT_EQ(decode_roll_state(f, d), Reject::kWrongFormat);
+  f = good;
+  f.id = rate_state_id(1);  // a rate-state frame is not a roll-state frame, and back
+  EXPECT_EQ(decode_roll_state(f, d), Reject::kWrongFormat);
+  RateState rs;
+  EXPECT_EQ(decode_rate_state(good, rs), Reject::kWrongFormat);
+  // Field checks, behind a valid CRC: quality 3, reserved bytes.
+  for (const std::size_t at : {std::size_t{1}, std::size_t{6}, std::size_t{7}, std::size_t{28},
+                               std::size_t{45}, std::size_t{59}}) {
+    f = good;
+    f.data[at] = at == 1 ? 3 : 1;
+    reseal(f);
+    EXPECT_EQ(decode_roll_state(f, d), Reject::kBadField) << at;
+  }
+  f = good;
+  f.data[0] = 2;
+  reseal(f);
+  EXPECT_EQ(decode_roll_state(f, d), Reject::kUnknownVersion);
 }
 
 Health some_health(std::uint8_t configured, std::uint8_t first) {

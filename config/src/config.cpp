@@ -230,6 +230,7 @@ void parse_can(TableReader& r, Config& cfg) {
     }
   }
   if (auto v = r.boolean("rate_state", Need::kOptional)) c.output.send_rate_state = *v;
+  if (auto v = r.boolean("roll_state", Need::kOptional)) c.output.send_roll_state = *v;
   {
     // The filter's roll angle: its own identifier too (checked also at its default, 312).
     const auto v = r.integer("roll_angle_id", Need::kOptional, 0, can::kCanasMaxId);

@@ -417,6 +417,7 @@ TEST(ConfigCan, DefaultsWithoutTheTable) {
   EXPECT_EQ(c.can.output.node_id, 1);
   EXPECT_TRUE(c.can.output.send_canas);
   EXPECT_TRUE(c.can.output.send_rate_state);
+  EXPECT_TRUE(c.can.output.send_roll_state);
   EXPECT_EQ(c.can.output.canas.roll_rate, 304);
   EXPECT_EQ(c.can.output.canas.pitch_rate, 303);
   EXPECT_EQ(c.can.output.canas.yaw_rate, 305);
@@ -457,6 +458,7 @@ TEST(ConfigCan, EveryKeyIsRead) {
                            "rate_ids = [400, 401, 0]\n"
                            "accel_ids = [0, 0, 1850]\n"
                            "rate_state = false\n"
+                           "roll_state = false\n"
                            "health_period_s = 0.5\n"
                            "stale_timeout_s = 0.02\n"
                            "max_counter_gap = 5\n"
@@ -474,6 +476,7 @@ TEST(ConfigCan, EveryKeyIsRead) {
   EXPECT_EQ(c.can.output.node_id, 7);
   EXPECT_FALSE(c.can.output.send_canas);
   EXPECT_FALSE(c.can.output.send_rate_state);
+  EXPECT_FALSE(c.can.output.send_roll_state);
   EXPECT_EQ(c.can.output.canas.roll_rate, 400);
   EXPECT_EQ(c.can.output.canas.pitch_rate, 401);
   EXPECT_EQ(c.can.output.canas.yaw_rate, 0);

@@ -25,6 +25,7 @@ namespace {
 bool same_output(const can::RateOutputOptions& a, const can::RateOutputOptions& b) noexcept {
   return a.node_id == b.node_id && a.canas.in_order() == b.canas.in_order() &&
          a.send_canas == b.send_canas && a.send_rate_state == b.send_rate_state &&
+         a.send_roll_state == b.send_roll_state && a.canas.roll_angle == b.canas.roll_angle &&
          a.clusters_configured == b.clusters_configured;
 }
 }  // namespace
@@ -178,19 +179,23 @@ void Engine::estimated(const Estimate* e, double now, std::int64_t started_ns) n
   }
   if (pipeline_.filtering() && e->usable()) {
     roll_sum_ += pipeline_.roll().rad;
+    roll_sigma_sum_ += pipeline_.roll().sigma_rad;
     ++roll_count_;
   }
   if (const Estimate* out = averager_.add(*e)) {
-    const double roll = roll_count_ > 0 ? roll_sum_ / roll_count_ : std::nan("");
+    const can::RollValue roll =
+        roll_count_ > 0 ? can::RollValue{roll_sum_ / roll_count_, roll_sigma_sum_ / roll_count_}
+                        : can::RollValue{std::nan(""), std::nan("")};
     roll_sum_ = 0.0;
+    roll_sigma_sum_ = 0.0;
     roll_count_ = 0;
     publish(*out, now, pipeline_.filtering() ? &roll : nullptr);
   }
 }
 
-void Engine::publish(const Estimate& e, double now, const double* roll_rad) noexcept {
+void Engine::publish(const Estimate& e, double now, const can::RollValue* roll) noexcept {
   std::array<can::Frame, can::RateOutput::kMaxFrames> frames;
-  const std::size_t k = rates_.encode(e, frames, roll_rad);
+  const std::size_t k = rates_.encode(e, frames, roll);
   sink_.send_burst(std::span<const can::Frame>(frames.data(), k));
   ++counters_.published;
   have_published_ = true;

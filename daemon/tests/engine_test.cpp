@@ -304,6 +304,52 @@ TEST(Engine, OutputEveryAveragesEstimates) {
   EXPECT_NEAR(rs[0].timestamp_us * 1e-6, std::fmod(t0 + 1.5 / 2048.0, 4294.967296), 2e-6);
 }
 
+TEST(Engine, TheForwardFilterSendsItsRollAngleAfterEachRateState) {
+  // With output_every = 2, each output's roll angle is the mean of its two estimates' (at
+  // their mean time), right after the rate-state frame with the same counter and time.
+  Fixture f("[can]\noutput_every = 2\nhealth_period_s = 1000\n[filter]\nmode = \"forward\"\n");
+  f.engine->on_tick(f.now);
+  const std::size_t base = f.sink.count;
+  for (int k = 0; k < 12; ++k) {
+    f.frame(0, k);
+    f.frame(1, k);
+    f.now += 0.0005;
+  }
+  ASSERT_EQ(f.counters.published, 6u);
+  std::vector<can::RollState> rolls;
+  for (std::size_t i = base; i < f.sink.count; ++i) {
+    can::RollState r;
+    if (can::decode_roll_state(f.sink.frames[i], r) != can::Reject::kNone) continue;
+    can::RateState s;
+    ASSERT_EQ(can::decode_rate_state(f.sink.frames[i - 1], s), can::Reject::kNone) << i;
+    EXPECT_EQ(r.counter, s.counter);
+    EXPECT_EQ(r.timestamp_us, s.timestamp_us);
+    rolls.push_back(r);
+  }
+  ASSERT_EQ(rolls.size(), 6u);
+  // The motion's p is constant: the angle at an output's mean time t is p (t - t_first).
+  const double p = test::Motion{}.w.x();
+  const double t_first = test::sample_time(0) + 1.0;
+  for (std::size_t n = 0; n < rolls.size(); ++n) {
+    const double t = t_first + (2.0 * static_cast<double>(n) + 0.5) / 2048.0;
+    EXPECT_NEAR(rolls[n].roll, p * (t - t_first), 0.02 * p * (t - t_first)) << n;
+    EXPECT_GT(rolls[n].roll_sigma, 0.0F);
+    if (n > 0) {
+      EXPECT_GE(rolls[n].roll_sigma, rolls[n - 1].roll_sigma);  // it integrates
+    }
+  }
+  // Without the filter: no roll-state frame, and no roll-angle message.
+  Fixture off("[can]\nhealth_period_s = 1000\n");
+  for (int k = 0; k < 3; ++k) {
+    off.frame(0, k);
+    off.frame(1, k);
+  }
+  for (std::size_t i = 0; i < off.sink.count; ++i) {
+    EXPECT_NE(can::classify(off.sink.frames[i]).type, can::FrameType::kRollState);
+    EXPECT_FALSE(!off.sink.frames[i].extended && off.sink.frames[i].id == 312u);
+  }
+}
+
 TEST(Engine, HealthFramesCarryStateAndCounters) {
   Fixture f("[can]\nhealth_period_s = 0.1\n");
   f.engine->on_tick(f.now);

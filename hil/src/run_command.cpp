@@ -116,11 +116,13 @@ class Capture {
     socketcan::Options o;
     std::vector<socketcan::Filter> f = {
         socketcan::Filter::exact(can::rate_state_id(node), true),
+        socketcan::Filter::exact(can::roll_state_id(node), true),
         socketcan::Filter::exact(can::health_id(node), true)};
     for (std::uint16_t id : canas.in_order())
       if (id != 0) f.push_back(socketcan::Filter::exact(id, false));
-    // The roll angle too (the daemon sends it with the filter on): every frame the daemon
-    // counts as sent must reach the capture, or the wait for them below runs to its bound.
+    // The roll angle and the roll state too (the daemon sends them with the filter on): every
+    // frame the daemon counts as sent must reach the capture, or the wait for them below runs
+    // to its bound.
     if (canas.roll_angle != 0) f.push_back(socketcan::Filter::exact(canas.roll_angle, false));
     o.filters = f;
     o.receive_buffer_bytes = 8 << 20;

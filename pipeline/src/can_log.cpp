@@ -34,9 +34,9 @@ bool CanLogWriter::put(std::uint64_t ts, const can::Frame& f) noexcept {
   return true;
 }
 
-bool CanLogWriter::write(const Estimate& e, const double* roll_rad) noexcept {
+bool CanLogWriter::write(const Estimate& e, const can::RollValue* roll) noexcept {
   std::array<can::Frame, can::RateOutput::kMaxFrames> out;
-  const std::size_t k = rates_.encode(e, out, roll_rad);
+  const std::size_t k = rates_.encode(e, out, roll);
   const std::uint64_t ts = log_timestamp_us(e.t);
   for (std::size_t i = 0; i < k; ++i) {
     if (!put(ts, out[i])) return false;

@@ -70,7 +70,10 @@ class Output {
   CanLogWriter* log() noexcept { return log_ ? &*log_ : nullptr; }
   /// `roll`: {angle, sigma} of the filter (RATES.csv with the filter's columns only).
   bool write(const Estimate& e, const double* roll = nullptr) noexcept {
-    return log_ ? log_->write(e, roll) : csv_->write(e, roll);
+    if (!log_) return csv_->write(e, roll);
+    if (roll == nullptr) return log_->write(e);
+    const can::RollValue r{roll[0], roll[1]};
+    return log_->write(e, &r);
   }
   std::uint64_t rows() const noexcept { return log_ ? log_->rows() : csv_->rows(); }
 

@@ -1,4 +1,4 @@
-// Output frames: CANaerospace rates, the gyroless rate-state frame and the health frame
+// Output frames: CANaerospace rates, the gyroless rate-state, roll-state and health frames
 // (docs/protocol.md, "Output frames"). Pure encoders and decoders plus two small stateful
 // encoders that keep the message counters. No allocation, no exceptions.
 #pragma once
@@ -92,6 +92,43 @@ Frame make_rate_state(std::uint8_t node_id, const RateState& s) noexcept;
 Reject decode_rate_state(const Frame& f, RateState& out) noexcept;
 
 // ---------------------------------------------------------------------------------------------
+// Roll state (CAN FD, 64 bytes, little-endian, id roll_state_id(node)), sent with the
+// motion-model filter only, right after the rate-state frame of the same estimate. Its own
+// frame because the rate-state frame's 64 bytes (CAN FD's maximum) are full:
+//    0 u8 version (1)         1 u8 quality (the estimate's)
+//    2 u16 counter (the rate-state frame's of the same estimate)
+//    4 u16 flags (EstimateFlag bits 0..15)   6 u16 reserved (0)
+//    8 u32 timestamp (us, as the rate-state frame)
+//   12 f32 sigma roll (rad)   16 f64 roll (rad, since the filter started, not wrapped)
+//   24 f32 roll wrapped to [-pi, pi] (rad)   28..59 reserved (0)
+//   60 u32 CRC-32C (data id roll_state_id(node))
+
+inline constexpr std::uint8_t kRollStateVersion = 1;
+
+/// The filter's roll angle for one published estimate.
+struct RollValue {
+  double rad{0.0};        // integrated roll rate since the filter started (not wrapped)
+  double sigma_rad{0.0};  // its 1 sigma
+};
+
+struct RollState {
+  std::uint8_t version{kRollStateVersion};
+  Quality quality{Quality::kInvalid};
+  std::uint16_t counter{0};
+  std::uint16_t flags{0};
+  std::uint32_t timestamp_us{0};
+  float roll_sigma{0.0F};  // rad
+  double roll{0.0};        // rad, not wrapped
+  float roll_wrapped{0.0F};  // rad, IEEE remainder of roll by 2 pi: in [-pi, pi]
+};
+
+/// The wire values: NaN angles and sigma unless the estimate is usable and the roll finite.
+RollState roll_state_from(const Estimate& e, const RollValue& roll, std::uint16_t counter) noexcept;
+Frame make_roll_state(std::uint8_t node_id, const RollState& s) noexcept;
+/// Checks FD, extended roll-state id, length 64, version, CRC, quality <= 2, reserved zero.
+Reject decode_roll_state(const Frame& f, RollState& out) noexcept;
+
+// ---------------------------------------------------------------------------------------------
 // Health (CAN FD, 64 bytes, little-endian, id health_id(node)), sent at a low rate:
 //    0 u8 version (1)         1 u8 daemon state
 //    2 u16 counter            4 u8 clusters configured   5 u8 first cluster index of this page
@@ -160,24 +197,28 @@ struct RateOutputOptions {
   CanasIds canas{};                    // identifiers of the six CANaerospace messages
   bool send_canas{true};               // send the CANaerospace messages
   bool send_rate_state{true};          // send the rate-state frame (CAN FD)
+  bool send_roll_state{true};          // send the roll-state frame (CAN FD) when given a roll
   std::uint8_t clusters_configured{0}; // for the rate-state frame
 };
 
 /// Encodes the frames for each fused estimate: up to 7 CANaerospace messages (each with its
-/// own message code, +1 per message, wrapping at 256) and one rate-state frame (counter +1
-/// per frame). CANaerospace messages are fail-silent: an invalid estimate sends none of them,
-/// so that displays time out instead of showing a number that is not an estimate; the
-/// rate-state frame is always sent (its quality says invalid).
+/// own message code, +1 per message, wrapping at 256), one rate-state frame and, with the
+/// filter's roll angle, one roll-state frame. Both gyroless frames carry the same counter
+/// (+1 per estimate that sends either). CANaerospace messages are fail-silent: an invalid
+/// estimate sends none of them, so that displays time out instead of showing a number that
+/// is not an estimate; the rate-state and roll-state frames are always sent (their quality
+/// says invalid).
 class RateOutput {
  public:
-  static constexpr std::size_t kMaxFrames = 8;
+  static constexpr std::size_t kMaxFrames = 9;
   explicit RateOutput(const RateOutputOptions& options) noexcept : options_(options) {}
 
   /// Writes the frames into `out` (capacity >= kMaxFrames, else nothing is written) and
   /// returns how many. Order: p, q, r, p', q', r' messages, the roll-angle message (only with
-  /// `roll_rad`, the filter's roll angle, finite), then the rate-state frame.
+  /// `roll`, the filter's roll angle, finite), the rate-state frame, then the roll-state
+  /// frame (only with `roll`).
   std::size_t encode(const Estimate& e, std::span<Frame> out,
-                     const double* roll_rad = nullptr) noexcept;
+                     const RollValue* roll = nullptr) noexcept;
 
   const RateOutputOptions& options() const noexcept { return options_; }
   std::uint16_t rate_state_counter() const noexcept { return rate_state_counter_; }

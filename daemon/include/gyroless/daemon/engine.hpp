@@ -137,8 +137,8 @@ class Engine {
   void assemble(const can::Sample& s, double now) noexcept;
   bool complete(double now) const noexcept;
   void estimated(const Estimate* e, double now, std::int64_t started_ns) noexcept;
-  /// roll_rad: the filter's roll angle for the published estimate (nullptr without it).
-  void publish(const Estimate& e, double now, const double* roll_rad) noexcept;
+  /// roll: the filter's roll angle for the published estimate (nullptr without the filter).
+  void publish(const Estimate& e, double now, const can::RollValue* roll) noexcept;
   void update_stale(double now) noexcept;
   bool is_stale(std::size_t index, double now) const noexcept;
 
@@ -150,8 +150,10 @@ class Engine {
   Pipeline pipeline_;
   EstimateAverager averager_;
   // The filter's roll angle over the averager's group: the mean over its usable estimates,
-  // as the averaged estimate's t is their mean time.
+  // as the averaged estimate's t is their mean time, and the mean of their sigmas (the roll
+  // errors of neighbouring samples are nearly fully correlated: the integrated rate error).
   double roll_sum_{0.0};
+  double roll_sigma_sum_{0.0};
   int roll_count_{0};
   can::RateOutput rates_;
   can::HealthOutput health_out_;

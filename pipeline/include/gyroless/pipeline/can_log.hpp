@@ -1,5 +1,6 @@
 // The replay's candump output (docs/file-formats.md, "Output candump log"): the frames the
-// daemon would send for each fused estimate, CANaerospace + rate state (can::RateOutput), and a
+// daemon would send for each fused estimate, CANaerospace + rate state + the filter's roll
+// state (can::RateOutput), and a
 // health frame every [can] health_period_s of sample time, as a can-utils candump log.
 #pragma once
 
@@ -24,10 +25,11 @@ class CanLogWriter : public PartialOutputFile {
   /// output interface with its node id, identifiers and switches.
   CanLogWriter(std::filesystem::path final_path, const Config& config);
 
-  /// Writes the frames of one estimate (0 .. 8, none for an invalid estimate's CANaerospace
-  /// messages), time-stamped log_timestamp_us(e.t); with `roll_rad` (the filter's roll angle)
-  /// also its CANaerospace message. Never allocates; false once a write failed.
-  bool write(const Estimate& e, const double* roll_rad = nullptr) noexcept;
+  /// Writes the frames of one estimate (0 .. 9, none for an invalid estimate's CANaerospace
+  /// messages), time-stamped log_timestamp_us(e.t); with `roll` (the filter's roll angle and
+  /// its sigma) also its CANaerospace message and the roll-state frame. Never allocates; false
+  /// once a write failed.
+  bool write(const Estimate& e, const can::RollValue* roll = nullptr) noexcept;
 
   /// Whether a health frame is due at sample time t: at the first estimate, then on the grid
   /// t0 + k * health_period_s (PeriodGrid: computed, not accumulated).
