@@ -9,10 +9,15 @@
 //   * counts: --min-estimates, --min-degraded / --max-degraded, --expect-stopping (the last
 //     health frame says "stopping"), and that rate-state counters never skip or repeat
 //     (--allow-gaps to permit lost frames), --expect-fused FROM:TO:N (every estimate with a
-//     sample time in [FROM, TO) s fused exactly N clusters; repeatable).
+//     sample time in [FROM, TO) s fused exactly N clusters; repeatable);
+//   * --expect-roll (the forward filter): from the first estimate flagged filter-reset on,
+//     every rate-state frame is followed by its roll-state frame (same counter and time) and
+//     none comes before; the roll angle lies within K of its sigma of the true ∫ p dt since
+//     that estimate for MIN_COVERAGE of the complete estimates, and its wrapped field agrees.
 // Truth rows are matched at the estimate's microsecond, or interpolated linearly between the
-// neighbouring rows. Prints one summary line; exit 0 when every check passes, 1 when one fails, 2 on bad usage
+// neighbouring rows (capture_truth.hpp). Prints one summary line; exit 0 when every check passes, 1 when one fails, 2 on bad usage
 // or unreadable input. Optionally writes the estimates as RATES.csv (--rates-out).
+#include "capture_truth.hpp"
 #include "gyroless/can/candump.hpp"
 #include "gyroless/can/ids.hpp"
 #include "gyroless/can/output.hpp"
@@ -30,6 +35,7 @@
 #include <iterator>
 #include <limits>
 #include <map>
+#include <numbers>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -40,6 +46,7 @@
 namespace {
 
 using gyroless::can::RateState;
+using gyroless::can::RollState;
 
 struct Args {
   std::string capture, truth, reference, rates_out;
@@ -52,6 +59,7 @@ struct Args {
   long max_degraded = -1;
   bool expect_stopping = false;
   bool allow_gaps = false;
+  bool expect_roll = false;
   struct Fused {
     double from, to;
     int clusters;
@@ -182,6 +190,9 @@ std::variant<Args, int> parse(int argc, char** argv) {
       ->expected(1)
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll)
       ->type_name("FROM_S:TO_S:N");
+  app.add_flag("--expect-roll", a.expect_roll,
+               "The forward filter runs from its first filter-reset estimate on: check the "
+               "roll-state frames (pairing, within K sigma of the true roll angle)");
   app.add_option("--rates-out", a.rates_out, "Also write the decoded estimates as RATES.csv")
       ->type_name("RATES.csv");
   try {
@@ -199,6 +210,8 @@ std::variant<Args, int> parse(int argc, char** argv) {
 
 struct Decoded {
   std::vector<RateState> rates;
+  std::vector<std::optional<RollState>> roll;  // the roll-state frame after rates[i], if any
+  long unpaired_roll = 0;                       // roll-state frames after no matching rate state
   std::vector<gyroless::can::Health> health;
   long bad_lines = 0, bad_frames = 0, other = 0;
 };
@@ -230,8 +243,19 @@ Decoded decode(const std::string& path, int node) {
       RateState s;
       if (gyroless::can::decode_rate_state(f, s) == gyroless::can::Reject::kNone) {
         d.rates.push_back(s);
+        d.roll.emplace_back();
       } else {
         ++d.bad_frames;
+      }
+    } else if (f.extended && f.id == gyroless::can::roll_state_id(node8)) {
+      RollState r;
+      if (gyroless::can::decode_roll_state(f, r) != gyroless::can::Reject::kNone) {
+        ++d.bad_frames;
+      } else if (!d.rates.empty() && !d.roll.back() && d.rates.back().counter == r.counter &&
+                 d.rates.back().timestamp_us == r.timestamp_us) {
+        d.roll.back() = r;
+      } else {
+        ++d.unpaired_roll;
       }
     } else if (f.extended && f.id == gyroless::can::health_id(node8)) {
       gyroless::can::Health h;
@@ -247,29 +271,6 @@ Decoded decode(const std::string& path, int node) {
   return d;
 }
 
-/// truth.csv rows by their time in µs (mod 2^32, as the rate-state frame carries it).
-std::map<std::uint32_t, std::array<double, 6>> read_truth(const std::string& path) {
-  std::map<std::uint32_t, std::array<double, 6>> rows;
-  std::ifstream in(path);
-  if (!in) {
-    std::fprintf(stderr, "capture_check: cannot open %s\n", path.c_str());
-    std::exit(2);
-  }
-  std::string line;
-  std::getline(in, line);  // header t,p,q,r,pdot,qdot,rdot
-  while (std::getline(in, line)) {
-    std::array<double, 7> v{};
-    std::istringstream ls(line);
-    std::string field;
-    std::size_t n = 0;
-    while (n < 7 && std::getline(ls, field, ',')) v[n++] = std::strtod(field.c_str(), nullptr);
-    if (n != 7) continue;
-    const auto us = static_cast<std::uint64_t>(std::llround(v[0] * 1e6));
-    rows[static_cast<std::uint32_t>(us & 0xFFFFFFFFu)] = {v[1], v[2], v[3], v[4], v[5], v[6]};
-  }
-  return rows;
-}
-
 std::array<double, 6> values(const RateState& s) {
   return {s.w[0], s.w[1], s.w[2], s.alpha[0], s.alpha[1], s.alpha[2]};
 }
@@ -280,7 +281,7 @@ std::array<double, 6> sigmas(const RateState& s) {
 
 int check(const Args& a) {
   const Decoded d = decode(a.capture, a.node);
-  const auto truth = read_truth(a.truth);
+  const capture::Truth truth(a.truth);
   std::map<std::uint32_t, RateState> ref;
   if (!a.reference.empty()) {
     for (const RateState& s : decode(a.reference, a.node).rates) ref[s.timestamp_us] = s;
@@ -297,6 +298,23 @@ int check(const Args& a) {
   std::array<long, 6> within{}, checked{};
   long ref_matched = 0;
   double ref_worst = 0.0;
+  // --expect-roll: the filter's first estimate, and the roll checks from it on. The anchor is
+  // the first usable roll after it: an averaged output ([can] output_every) is the roll at
+  // its mean time, not 0, so the checks compare roll increments from the anchor with the
+  // true ones (the anchor's own error is within its sigma, small that early).
+  std::optional<std::size_t> filter_from;
+  for (std::size_t i = 0; a.expect_roll && i < d.rates.size() && !filter_from; ++i) {
+    if ((d.rates[i].flags & gyroless::kFlagFilterReset) != 0) filter_from = i;
+  }
+  std::optional<RollState> anchor;
+  std::optional<double> anchor_truth;
+  for (std::size_t i = filter_from.value_or(d.rates.size()); i < d.rates.size() && !anchor; ++i) {
+    if (d.roll[i] && std::isfinite(d.roll[i]->roll)) {
+      anchor = d.roll[i];
+      anchor_truth = truth.roll_at(d.rates[i].timestamp_us);
+    }
+  }
+  long roll_missing = 0, roll_early = 0, roll_checked = 0, roll_within = 0, roll_wrap_bad = 0;
   std::FILE* csv = a.rates_out.empty() ? nullptr : std::fopen(a.rates_out.c_str(), "w");
   if (!a.rates_out.empty() && csv == nullptr) {
     std::fprintf(stderr, "capture_check: --rates-out %s: %s\n", a.rates_out.c_str(),
@@ -309,6 +327,24 @@ int check(const Args& a) {
   }
   for (std::size_t i = 0; i < d.rates.size(); ++i) {
     const RateState& s = d.rates[i];
+    if (a.expect_roll) {
+      const bool filtered = filter_from && i >= *filter_from;
+      const std::optional<RollState>& r = d.roll[i];
+      if (filtered && !r) ++roll_missing;
+      if (!filtered && r) ++roll_early;
+      if (filtered && r && s.quality != gyroless::Quality::kInvalid &&
+          s.clusters_fused == s.clusters_configured) {
+        const auto t1 = truth.roll_at(s.timestamp_us);
+        if (anchor && anchor_truth && t1 && s.timestamp_us != anchor->timestamp_us) {
+          ++roll_checked;
+          const double err = (r->roll - anchor->roll) - (*t1 - *anchor_truth);
+          const double sigma = std::hypot(static_cast<double>(r->roll_sigma),
+                                          static_cast<double>(anchor->roll_sigma));
+          if (std::abs(err) <= a.k * sigma) ++roll_within;
+        }
+        if (!(std::abs(std::remainder(r->roll, 2.0 * std::numbers::pi) - static_cast<double>(r->roll_wrapped)) < 1e-5)) ++roll_wrap_bad;
+      }
+    }
     if (i > 0) {
       const auto step = static_cast<std::uint16_t>(s.counter - d.rates[i - 1].counter);
       if (step == 0) ++repeats;
@@ -341,21 +377,7 @@ int check(const Args& a) {
     ++complete;
     const auto v = values(s);
     const auto sg = sigmas(s);
-    // The truth at the estimate's time: a row at that microsecond, else linear between the
-    // neighbouring rows (averaged outputs, [can] output_every, fall between sample times).
-    std::optional<std::array<double, 6>> tv;
-    if (const auto it = truth.lower_bound(s.timestamp_us); it != truth.end()) {
-      if (it->first == s.timestamp_us) {
-        tv = it->second;
-      } else if (it != truth.begin()) {
-        const auto lo = std::prev(it);
-        const double f = static_cast<double>(s.timestamp_us - lo->first) /
-                         static_cast<double>(it->first - lo->first);
-        std::array<double, 6> x{};
-        for (std::size_t k = 0; k < 6; ++k) x[k] = lo->second[k] + f * (it->second[k] - lo->second[k]);
-        tv = x;
-      }
-    }
+    const std::optional<std::array<double, 6>> tv = truth.at(s.timestamp_us);
     if (tv) {
       for (std::size_t k = 0; k < 6; ++k) {
         ++checked[k];
@@ -413,6 +435,27 @@ int check(const Args& a) {
            " sigma > " + std::to_string(a.ref_tol));
     }
   }
+  std::string roll_summary;
+  if (a.expect_roll) {
+    if (!filter_from) fail("--expect-roll: no estimate is flagged filter-reset");
+    if (roll_missing > 0 || roll_early > 0 || d.unpaired_roll > 0) {
+      fail("roll-state frames: " + std::to_string(roll_missing) + " filtered estimates without " +
+           "one, " + std::to_string(roll_early) + " before the filter started, " +
+           std::to_string(d.unpaired_roll) + " not after their rate-state frame");
+    }
+    const double c = roll_checked > 0 ? static_cast<double>(roll_within) / static_cast<double>(roll_checked) : 0.0;
+    if (roll_checked == 0 || c < a.min_coverage) {
+      fail("roll angle: " + std::to_string(roll_within) + " of " + std::to_string(roll_checked) +
+           " within " + std::to_string(a.k) + " sigma of the true roll angle (need " +
+           std::to_string(a.min_coverage) + ")");
+    }
+    if (roll_wrap_bad > 0) {
+      fail("roll angle: " + std::to_string(roll_wrap_bad) + " wrapped values disagree with the angle");
+    }
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "; roll %ld checked, %.3f within", roll_checked, c);
+    roll_summary = buf;
+  }
   const char* last_state = "none";
   if (!d.health.empty()) {
     static const char* kStates[] = {"starting", "running", "degraded", "no-output", "stopping"};
@@ -425,10 +468,10 @@ int check(const Args& a) {
   std::printf("capture %s: %ld rate-state (%ld good, %ld degraded, %ld invalid; %ld complete), "
               "counter gaps %ld, repeats %ld; within %.1f sigma of truth: %s; reference: %ld "
               "matched, worst %.2g sigma; %zu health frames, last %s; %ld other frames, %ld bad "
-              "lines, %ld bad frames\n",
+              "lines, %ld bad frames%s\n",
               a.capture.c_str(), estimates, good, degraded, invalid, complete, gaps, repeats,
               a.k, cov.c_str(), ref_matched, ref_worst, d.health.size(), last_state, d.other,
-              d.bad_lines, d.bad_frames);
+              d.bad_lines, d.bad_frames, roll_summary.c_str());
   if (!ok) std::printf("%s", why.c_str());
   return ok ? 0 : 1;
 }

@@ -75,13 +75,14 @@ stop_daemon() {
   kill -TERM "$dpid"; wait "$dpid" || rc=$?
   echo "$rc" > "$1.rc"
 }
-# start_capture NAME: candump -L of node 1's rate-state and health frames into NAME.log; returns
-# once candump's socket is bound (its two filters are registered), not after a fixed time.
+# start_capture NAME: candump -L of node 1's rate-state, roll-state and health frames into
+# NAME.log; returns once candump's socket is bound (its three filters are registered), not
+# after a fixed time.
 start_capture() {
   local before; before=$(receivers)
-  candump -D -L -r 4194304 vcan0,03300001:1FFFFFFF,1C480001:1FFFFFFF > "$1.log" &
+  candump -D -L -r 4194304 vcan0,03300001:1FFFFFFF,03310001:1FFFFFFF,1C480001:1FFFFFFF > "$1.log" &
   cpid=$!
-  for _ in $(seq 1200); do [ "$(receivers)" -ge $((before + 2)) ] && return 0; sleep 0.05; done
+  for _ in $(seq 1200); do [ "$(receivers)" -ge $((before + 3)) ] && return 0; sleep 0.05; done
   echo "candump did not bind its socket"; return 1
 }
 # wait_published LOG N [WHAT]: until candump's LOG holds N rate-state frames of node 1 (the

@@ -7,7 +7,9 @@
 #                            health period, and the tick follows the new period; and the
 #                            forward filter turned on: a new filter starts at the first
 #                            estimate after the reload, flagged filter-reset, and its
-#                            estimates hold 3 of their sigmas)
+#                            estimates hold 3 of their sigmas; its roll-state frames come
+#                            with every filtered estimate and none before, and the roll
+#                            angle holds 3 of its sigma of the true one)
 #   SIGTERM mid-stream       exit 0 with a last "stopping" health frame, while frames still flow
 # Each reload is sent once the daemon has published every estimate of what was played before
 # it (counted in the capture), so what each configuration estimated never depends on the
@@ -73,9 +75,10 @@ expect_log signals.txt "reload: live.toml with 2 cluster(s), method gls, filter 
 expect_log signals.txt "reload: live.toml with 2 cluster(s).*; tick 12.5 ms" "good reload: the tick is re-armed"
 expect_log signals.txt "SIGTERM: stopping" "SIGTERM logged"
 # Parts 1 and 2 fully (200 estimates, one per instant), part 3 fully (50, averaged by 2 and
-# filtered), part 4 partly; every estimate within 3 of its sigmas (95 %).
+# filtered), part 4 partly; every estimate within 3 of its sigmas (95 %), and so is the
+# filter's roll angle from its start on (--expect-roll).
 "$check" --capture signals.capture.log --truth sim/truth.csv --min-estimates 250 \
-    --max-degraded 1 --expect-stopping --rates-out signals.rates.csv || fail "signals"
+    --max-degraded 1 --expect-stopping --expect-roll --rates-out signals.rates.csv || fail "signals"
 # The filter: off before the reload (no filter-reset flag, bit 12, before t = 0.1 s); on
 # after it, started once, at the first estimate of part 3.
 awk -F, 'NR > 1 && int($16 / 4096) % 2 == 1 { print NR - 1, $1 }' signals.rates.csv > resets.txt
