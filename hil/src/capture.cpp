@@ -10,6 +10,9 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <optional>
+#include <utility>
+#include <vector>
 
 namespace gyroless::hil {
 namespace {
@@ -57,7 +60,9 @@ CaptureResult read_capture(std::istream& in, const std::string& name,
   const auto report = [&](const std::string& m) {
     if (on_error) on_error(m);
   };
-  std::string rs_rows;     // rows from rate-state frames
+  std::vector<std::string> rs_rows;  // rows from rate-state frames (no newline yet)
+  // The roll-state frame that followed each row's rate-state frame (same counter and time).
+  std::vector<std::optional<std::pair<double, double>>> rs_roll;
   std::string canas_rows;  // rows from CANaerospace groups
   const std::array<std::uint16_t, 6> ids = settings.canas.in_order();
 
@@ -144,13 +149,35 @@ CaptureResult read_capture(std::istream& in, const std::string& name,
       ++r.rate_state_frames;
       r.clusters_fused.push_back(s.clusters_fused);
       r.flags.push_back(s.flags);
-      append_time(rs_rows, static_cast<double>(us) * 1e-6);
-      for (float v : s.w) append_value(rs_rows, v);
-      for (float v : s.alpha) append_value(rs_rows, v);
-      for (float v : s.w_sigma) append_value(rs_rows, v);
-      for (float v : s.alpha_sigma) append_value(rs_rows, v);
-      rs_rows += fmt::format(",{},{},{}\n", s.clusters_fused, static_cast<int>(s.quality),
-                             s.flags);
+      std::string row;
+      append_time(row, static_cast<double>(us) * 1e-6);
+      for (float v : s.w) append_value(row, v);
+      for (float v : s.alpha) append_value(row, v);
+      for (float v : s.w_sigma) append_value(row, v);
+      for (float v : s.alpha_sigma) append_value(row, v);
+      row += fmt::format(",{},{},{}", s.clusters_fused, static_cast<int>(s.quality), s.flags);
+      rs_rows.push_back(std::move(row));
+      rs_roll.emplace_back();
+      continue;
+    }
+    if (info.type == can::FrameType::kRollState && info.source == settings.node_id) {
+      can::RollState s;
+      const can::Reject why = can::decode_roll_state(f, s);
+      if (why != can::Reject::kNone) {
+        ++r.bad_frames;
+        report(where + "roll-state frame rejected: " + can::to_string(why));
+        continue;
+      }
+      note_output();
+      ++r.roll_state_frames;
+      // It belongs to the rate-state frame just before it (same counter and time); one
+      // without (rate_state = false, or its rate state lost) has no row to go to.
+      if (have_rs && !rs_roll.empty() && !rs_roll.back() && last_counter &&
+          *last_counter == s.counter && last_ts && *last_ts == s.timestamp_us) {
+        rs_roll.back() = std::make_pair(s.roll, static_cast<double>(s.roll_sigma));
+      } else {
+        ++r.roll_state_unpaired;
+      }
       continue;
     }
     if (info.type == can::FrameType::kHealth && info.source == settings.node_id) {
@@ -199,10 +226,22 @@ CaptureResult read_capture(std::istream& in, const std::string& name,
 
   if (r.rate_state_frames > 0) {
     r.used_rate_state = true;
+    bool roll = false;
+    for (const auto& x : rs_roll) roll = roll || x.has_value();
+    r.roll_columns = roll;
     r.rates_csv =
         "t,p,q,r,pdot,qdot,rdot,sigma_p,sigma_q,sigma_r,sigma_pdot,sigma_qdot,sigma_rdot,"
-        "clusters,quality,flags\n";
-    r.rates_csv += rs_rows;
+        "clusters,quality,flags";
+    r.rates_csv += roll ? ",roll,sigma_roll\n" : "\n";
+    for (std::size_t i = 0; i < rs_rows.size(); ++i) {
+      r.rates_csv += rs_rows[i];
+      if (roll) {
+        const double nan = std::nan("");
+        append_value(r.rates_csv, rs_roll[i] ? rs_roll[i]->first : nan);
+        append_value(r.rates_csv, rs_roll[i] ? rs_roll[i]->second : nan);
+      }
+      r.rates_csv += '\n';
+    }
   } else {
     r.rates_csv = "t,p,q,r,pdot,qdot,rdot\n";
     r.rates_csv += canas_rows;

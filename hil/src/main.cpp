@@ -35,7 +35,8 @@ int hil_main(int argc, char** argv) {
   int decode_node = 1;
   CLI::App* decode_cmd = app.add_subcommand(
       "decode", "Print the estimates of a candump log of gyrolessd's output frames as RATES.csv "
-                "(rate-state frames, else CANaerospace); bad lines go to stderr as file:line");
+                "(rate-state frames, with roll,sigma_roll from roll-state frames, else "
+                "CANaerospace); bad lines go to stderr as file:line");
   decode_cmd->add_option("log", decode_path, "candump log")->required();
   decode_cmd->add_option("--node-id", decode_node, "The daemon's [can] node_id")
       ->check(CLI::Range(1, 255))

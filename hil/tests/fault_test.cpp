@@ -316,6 +316,64 @@ TEST(Capture, RateStateFramesBecomeRatesRows) {
   EXPECT_EQ(row.rfind("0.0005,91,0.5,-0.25,-120,10,5,", 0), 0u) << row;
 }
 
+TEST(Capture, RollStateFramesAddTheRollColumns) {
+  // The forward filter's roll-state frames go to the rate-state row just before them; a row
+  // without one (the filter not yet on) gets nan; a corrupt one is reported, an orphan counted.
+  std::string log;
+  can::RateOutput out({});
+  const auto put = [&](const can::Frame& f, unsigned k) {
+    can::LogRecord r;
+    r.timestamp_us = 1'700'000'000'000'000ull + 500u * k;
+    r.set_interface("vcan0");
+    r.frame = f;
+    append_record(log, r);
+  };
+  for (unsigned k = 0; k < 3; ++k) {
+    Estimate e;
+    e.t = 0.0005 * k;
+    e.w = Vec3(90.0, 0.5, -0.25);
+    e.quality = Quality::kGood;
+    e.clusters = 2;
+    const can::RollValue roll{1.25 * k, 0.001 * k};
+    std::array<can::Frame, can::RateOutput::kMaxFrames> frames;
+    const std::size_t n = out.encode(e, frames, k == 0 ? nullptr : &roll);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (k == 2 && can::classify(frames[i]).type == can::FrameType::kRollState) {
+        can::Frame bad = frames[i];
+        bad.data[20] ^= 0x10;  // a torn angle: the CRC fails
+        put(bad, k);
+      }
+      put(frames[i], k);
+    }
+  }
+  // A roll state whose rate state is not in the log (its counter is not the last one's).
+  Estimate late;
+  late.t = 0.01;
+  late.quality = Quality::kGood;
+  put(can::make_roll_state(1, can::roll_state_from(late, {9.0, 0.1}, 77)), 20);
+  std::istringstream in(log);
+  std::vector<std::string> errors;
+  const CaptureResult c =
+      read_capture(in, "cap.log", {}, [&](const std::string& m) { errors.push_back(m); });
+  EXPECT_TRUE(c.roll_columns);
+  EXPECT_EQ(c.rate_state_frames, 3u);
+  EXPECT_EQ(c.roll_state_frames, 3u);  // two paired, one orphan; the corrupt one is not counted
+  EXPECT_EQ(c.roll_state_unpaired, 1u);
+  EXPECT_EQ(c.bad_frames, 1u);
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_NE(errors[0].find("roll-state frame rejected: end-to-end CRC mismatch"), std::string::npos) << errors[0];
+  std::istringstream rows(c.rates_csv);
+  std::string header, row;
+  std::getline(rows, header);
+  EXPECT_TRUE(header.ends_with(",flags,roll,sigma_roll")) << header;
+  std::getline(rows, row);
+  EXPECT_TRUE(row.ends_with(",nan,nan")) << row;
+  std::getline(rows, row);
+  EXPECT_TRUE(row.ends_with(",1.25,0.0010000000474974513")) << row;  // sigma is a float32
+  std::getline(rows, row);
+  EXPECT_TRUE(row.rfind("0.001,", 0) == 0 && row.find(",2.5,") != std::string::npos) << row;
+}
+
 TEST(Capture, CanaerospaceFallbackGroupsBySampleTime) {
   std::string log;
   can::RateOutputOptions opt;

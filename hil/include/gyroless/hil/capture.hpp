@@ -6,6 +6,9 @@
 // without rate-state frames falls back to the CANaerospace FLOAT messages (deg/s, deg/s^2): the
 // six messages that share a candump timestamp form one estimate at that time, so this fallback
 // only suits logs whose timestamps are sample time (gyrolessd --replay --output OUT.log).
+// Roll-state frames (the forward filter's) add the columns roll,sigma_roll to the rate-state
+// rows, as in the filter's RATES.csv: each goes to the rate-state frame just before it with
+// the same counter and timestamp (nan on rows without one).
 // Health frames give the daemon's own counters (the last one seen is kept).
 #pragma once
 
@@ -28,13 +31,16 @@ struct CaptureSettings {
 struct CaptureResult {
   std::string rates_csv;          // header + one row per estimate, in time order
   bool used_rate_state{false};    // else CANaerospace
+  bool roll_columns{false};       // rates_csv ends in roll,sigma_roll (roll-state frames seen)
   std::uint64_t lines{0};         // candump lines read (good ones)
   std::uint64_t bad_lines{0};     // lines that are not candump lines
   std::uint64_t rate_state_frames{0};
   std::uint64_t canas_frames{0};
   std::uint64_t health_frames{0};
+  std::uint64_t roll_state_frames{0};
+  std::uint64_t roll_state_unpaired{0};  // ... not right after their rate-state frame
   std::uint64_t other_frames{0};   // sample frames and foreign frames (not ours to judge)
-  std::uint64_t bad_frames{0};     // rate-state / health / CANaerospace ids that fail to decode
+  std::uint64_t bad_frames{0};     // rate-state / roll-state / health / CANaerospace ids that fail to decode
   std::uint64_t out_of_order{0};   // rate-state frames older than the previous one (dropped)
   std::uint64_t counter_gaps{0};   // rate-state frames lost, by their counter
   std::optional<can::Health> last_health;
