@@ -14,9 +14,11 @@
 // v = L^-1 nu,  NIS = v^T v,  x += W^T v,  P -= W^T W,  the optimal-gain update
 // P - K S K^T (K = P H^T S^-1), symmetric by construction. The Joseph form equals it for the
 // optimal gain; the test Filter.StructuredUpdateIsTheTextbookKalmanUpdate holds it to that.
-// Innovation consistency: NIS = nu^T S^-1 nu (chi^2, 6 dof on a correct model). Above its
-// innovation_false_alarm point, the process noise of this step is opened, on the axes whose
-// own (w_a, alpha_a) innovation is alarming (chi^2, 2 dof; all three where none is alone),
+// Innovation consistency: NIS = nu^T S^-1 nu (chi^2, 6 dof on a correct model), and each
+// axis's own NIS of (w_a, alpha_a) (chi^2, 2 dof), every step: an event on one axis is diluted
+// in the 6-dof NIS. When either is above its innovation_false_alarm point, the process noise
+// of this step is opened, on the axes whose own innovation is alarming (all three where none
+// is alone),
 // by the smallest factor (a power of 2, up to 2^80) that brings those axes' own NIS to a
 // quarter of its expectation: a spin-up or a kick opens the filter on its axis for as long as
 // the innovations say so, and it closes again by itself; the other axes keep filtering.
@@ -59,6 +61,20 @@ Vec6 measurement_of(const Estimate& m) noexcept {
 }
 
 Mat6 symmetric(const Mat6& c) noexcept { return 0.5 * (c + c.transpose()); }
+
+/// The NIS of one axis's (w_a, alpha_a) innovation, in closed form (it is computed every
+/// step): +inf where its 2x2 block of S is not positive definite.
+double axis_nis(const Mat10& p_pred, const Mat6& r, const Vec6& z, const Vec10& x_pred,
+                int a) noexcept {
+  const int iw = kW + a, ia = kAlpha + a;
+  const double s11 = p_pred(iw, iw) + r(a, a);
+  const double s12 = p_pred(iw, ia) + r(a, 3 + a);
+  const double s22 = p_pred(ia, ia) + r(3 + a, 3 + a);
+  const double det = s11 * s22 - s12 * s12;
+  if (!(s11 > 0.0) || !(det > 0.0)) return std::numeric_limits<double>::infinity();
+  const double n1 = z[a] - x_pred[iw], n2 = z[3 + a] - x_pred[ia];
+  return (s22 * n1 * n1 - 2.0 * s12 * n1 * n2 + s11 * n2 * n2) / det;
+}
 
 /// b := L^-1 b, L the lower triangle of a Cholesky factorisation's matrixLLT().
 template <int Cols>
@@ -330,7 +346,11 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     p_pred = fpf + opened(q, opening);
     nis = innovation(p_pred);
   }
-  if (nis > nis_limit_) {
+  // Each axis on its own too: a single-axis deviation at the 2-dof alarm point (18.4 at
+  // 1e-4) leaves the 6-dof NIS near 22, below its 27.9; a kick was found only late.
+  bool alarming[3] = {};
+  for (int a = 0; a < 3; ++a) alarming[a] = axis_nis(p_pred, r, z, x_pred, a) > axis_nis_limit_;
+  if (nis > nis_limit_ || alarming[0] || alarming[1] || alarming[2]) {
     // The motion left the model: on the axes that left it, the smallest opening 2^k of this
     // step's process noise that makes the innovation consistent (bisection on k).
     const auto n_of = [](const bool (&axes)[3]) noexcept {
@@ -356,11 +376,6 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
       if (l.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
       return nua.dot(l.solve(nua));
     };
-    bool alarming[3] = {};
-    for (int a = 0; a < 3; ++a) {
-      const bool only_a[3] = {a == 0, a == 1, a == 2};
-      alarming[a] = subset_nis(p_pred, only_a) > axis_nis_limit_;
-    }
     const int n_alarming = n_of(alarming);
     const auto open_on = [&](const bool (&axes)[3]) noexcept {
       const auto at = [&](int k) noexcept {

@@ -2,6 +2,7 @@
 // gains over per-sample ML that the reference filter reaches, honest covariances, no
 // lag on a spin-up or a kick, causality, gaps, the sign and the roll angle. Fixed seeds; the
 // flight is analytic, so truth is exact.
+#include "gyroless/core/chi2.hpp"
 #include "gyroless/estimator/estimator.hpp"
 #include "gyroless/estimator/filter.hpp"
 #include "gyroless/estimator/fusion.hpp"
@@ -254,6 +255,57 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
                   worst[e][0], worst[e][1], worst[e][2], worst[e][3], worst[e][4], worst[e][5]);
     }
   }
+}
+
+TEST(Filter, AnEventOnOneAxisIsFoundByThatAxisAlone) {
+  // A step in one axis's alpha whose own innovation (2 dof) is alarming while the 6-dof NIS,
+  // where it is diluted, is not: the filter must open that axis, and only it. Each measurement
+  // of a quiet flight is fused; at one step q-dot gets the offset that puts its axis's NIS at
+  // 22 (the 2-dof alarm point is 18.4, the 6-dof one 27.9).
+  const FilterOptions options = defaults(FilterMode::kForward);
+  const double axis_limit = chi2_threshold(2, options.innovation_false_alarm);
+  const double all_limit = chi2_threshold(6, options.innovation_false_alarm);
+  const Flown run = fly(Flight{}, 1, 400, 41);
+  int tested = 0;
+  for (std::size_t at = 200; at < 400 && tested < 20; at += 9) {
+    RateFilter filter(options);
+    for (std::size_t k = 0; k < at; ++k) filter.update(run.per_sample[k]);
+    // The prediction of step `at`, as the filter makes it.
+    const RateFilter::Step& last = filter.last_step();
+    if (last.q.maxCoeff() != last.q.minCoeff()) continue;  // an opened step: not quiet
+    const double dt = run.per_sample[at].t - last.t;
+    const RateFilter::Mat10 f = RateFilter::transition(dt);
+    const RateFilter::Vec10 x = f * last.x;
+    const RateFilter::Mat10 p = f * last.p * f.transpose() + RateFilter::process_noise(dt, last.q);
+    const auto nis_of = [&](const Estimate& m, bool one_axis) {
+      Vec6 nu;
+      nu << m.w - x.segment<3>(1), m.alpha - x.segment<3>(4);
+      const Mat6 s = p.block<6, 6>(1, 1) + m.cov;
+      if (!one_axis) return nu.dot(s.ldlt().solve(nu));
+      Eigen::Vector2d n(nu[1], nu[4]);
+      Eigen::Matrix2d sa;
+      sa << s(1, 1), s(1, 4), s(4, 1), s(4, 4);
+      return n.dot(sa.ldlt().solve(n));
+    };
+    Estimate m = run.per_sample[at];
+    if (nis_of(m, false) > 6.0) continue;  // a quiet step (its NIS below its mean + 0)
+    double lo = 0.0, hi = 1e4;             // q-dot offset with the axis NIS at 22
+    for (int i = 0; i < 100; ++i) {
+      Estimate t = m;
+      t.alpha.y() += 0.5 * (lo + hi);
+      (nis_of(t, true) < 22.0 ? lo : hi) = 0.5 * (lo + hi);
+    }
+    m.alpha.y() += lo;
+    ASSERT_GT(nis_of(m, true), axis_limit);
+    if (nis_of(m, false) >= all_limit) continue;  // this one the 6-dof test finds as well
+    const FilteredEstimate out = filter.update(m);
+    const Vec3 q = filter.last_step().q;
+    EXPECT_GT(out.inflation, 1.0) << "step " << at;
+    EXPECT_GT(q.y(), q.x()) << "step " << at;
+    EXPECT_EQ(q.x(), q.z()) << "step " << at;  // the other axes keep filtering
+    ++tested;
+  }
+  EXPECT_GE(tested, 10);
 }
 
 TEST(Filter, ForwardIsCausal) {
