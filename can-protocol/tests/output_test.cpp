@@ -238,15 +238,23 @@ TEST(RateState, TimestampWrapsAndFlagsAreMasked) {
   EXPECT_EQ(rate_state_from(e, 0, 0).clusters_fused, 255);
 }
 
-TEST(RateState, RejectsCorruption) {
-  const Frame good = make_rate_state(1, rate_state_from(good_estimate(), 1, 1));
-  RateState d;
+/// Every single-bit flip of a sealed 64-byte frame is caught: by the CRC, or by the version
+/// check where the flip is in byte 0.
+template <class Decoded, class Decode>
+void expect_every_bit_flip_rejected(const Frame& good, Decode decode) {
+  Decoded d;
   for (std::size_t bit = 0; bit < 512; ++bit) {
     Frame f = good;
     f.data[bit / 8] = static_cast<std::uint8_t>(f.data[bit / 8] ^ (1u << (bit % 8)));
-    const Reject r = decode_rate_state(f, d);
+    const Reject r = decode(f, d);
     EXPECT_TRUE(r == Reject::kBadCrc || r == Reject::kUnknownVersion) << bit;
   }
+}
+
+TEST(RateState, RejectsCorruption) {
+  const Frame good = make_rate_state(1, rate_state_from(good_estimate(), 1, 1));
+  expect_every_bit_flip_rejected<RateState>(good, decode_rate_state);
+  RateState d;
   Frame f = good;
   f.len = 48;
   EXPECT_EQ(decode_rate_state(f, d), Reject::kWrongLength);
@@ -312,13 +320,8 @@ TEST(RollState, RoundTripsAndMapsTheEstimate) {
 
 TEST(RollState, RejectsCorruption) {
   const Frame good = make_roll_state(1, roll_state_from(good_estimate(), RollValue{1.0, 0.1}, 7));
+  expect_every_bit_flip_rejected<RollState>(good, decode_roll_state);
   RollState d;
-  for (std::size_t bit = 0; bit < 512; ++bit) {
-    Frame f = good;
-    f.data[bit / 8] = static_cast<std::uint8_t>(f.data[bit / 8] ^ (1u << (bit % 8)));
-    const Reject r = decode_roll_state(f, d);
-    EXPECT_TRUE(r == Reject::kBadCrc || r == Reject::kUnknownVersion) << bit;
-  }
   Frame f = good;
   f.len = 32;
   EXPECT_EQ(decode_roll_state(f, d), Reject::kWrongLength);
@@ -414,13 +417,7 @@ TEST(Health, RejectsBadFields) {
   f.data[24 + 3] = 0x80;  // problem mask has 7 bits
   reseal(f);
   EXPECT_EQ(decode_health(f, d), Reject::kBadField);
-  const Frame good = make_health(1, some_health(2, 0));
-  for (std::size_t bit = 0; bit < 512; ++bit) {
-    Frame g = good;
-    g.data[bit / 8] = static_cast<std::uint8_t>(g.data[bit / 8] ^ (1u << (bit % 8)));
-    const Reject r = decode_health(g, d);
-    EXPECT_TRUE(r == Reject::kBadCrc || r == Reject::kUnknownVersion) << bit;
-  }
+  expect_every_bit_flip_rejected<Health>(make_health(1, some_health(2, 0)), decode_health);
 }
 
 }  // namespace

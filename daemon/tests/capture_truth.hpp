@@ -36,50 +36,61 @@ class Truth {
       while (n < 7 && std::getline(ls, field, ',')) v[n++] = std::strtod(field.c_str(), nullptr);
       if (n != 7) continue;
       const auto us = static_cast<std::uint64_t>(std::llround(v[0] * 1e6));
-      rows_[static_cast<std::uint32_t>(us & 0xFFFFFFFFu)] = {v[1], v[2], v[3], v[4], v[5], v[6]};
+      rows_[static_cast<std::uint32_t>(us & 0xFFFFFFFFu)].v = {v[1], v[2], v[3], v[4], v[5], v[6]};
     }
     // Cumulative integral of p over the rows (trapezoids: exact for piecewise-linear p).
     double sum = 0.0;
     for (auto it = rows_.begin(); it != rows_.end(); ++it) {
       if (it != rows_.begin()) {
         const auto lo = std::prev(it);
-        sum += 0.5 * (lo->second[0] + it->second[0]) * (it->first - lo->first) * 1e-6;
+        sum += 0.5 * (lo->second.v[0] + it->second.v[0]) * (it->first - lo->first) * 1e-6;
       }
-      roll_[it->first] = sum;
+      it->second.roll = sum;
     }
   }
 
   /// p q r p' q' r' at a time: the row at that microsecond, else linear between its
   /// neighbours; nothing outside the rows.
   std::optional<std::array<double, 6>> at(std::uint32_t us) const {
-    const auto it = rows_.lower_bound(us);
-    if (it == rows_.end()) return std::nullopt;
-    if (it->first == us) return it->second;
-    if (it == rows_.begin()) return std::nullopt;
-    const auto lo = std::prev(it);
-    const double f = static_cast<double>(us - lo->first) / static_cast<double>(it->first - lo->first);
+    const auto b = bracket(us);
+    if (!b) return std::nullopt;
     std::array<double, 6> x{};
-    for (std::size_t k = 0; k < 6; ++k) x[k] = lo->second[k] + f * (it->second[k] - lo->second[k]);
+    for (std::size_t k = 0; k < 6; ++k) x[k] = b->lo.v[k] + b->f * (b->hi.v[k] - b->lo.v[k]);
     return x;
   }
 
   /// ∫ p dt from the first row to `us` (linear p between rows); nothing outside the rows.
   std::optional<double> roll_at(std::uint32_t us) const {
-    const auto it = roll_.lower_bound(us);
-    if (it == roll_.end()) return std::nullopt;
-    if (it->first == us) return it->second;
-    if (it == roll_.begin()) return std::nullopt;
-    const auto lo = std::prev(it);
-    const double p0 = rows_.at(lo->first)[0];
-    const double p1 = rows_.at(it->first)[0];
-    const double span = (it->first - lo->first) * 1e-6;
-    const double tau = (us - lo->first) * 1e-6;
-    return lo->second + p0 * tau + (p1 - p0) * tau * tau / (2.0 * span);
+    const auto b = bracket(us);
+    if (!b) return std::nullopt;
+    const double tau = b->f * b->span_s;
+    const double p0 = b->lo.v[0], p1 = b->hi.v[0];
+    return b->lo.roll + p0 * tau + (p1 - p0) * b->f * tau / 2.0;
   }
 
  private:
-  std::map<std::uint32_t, std::array<double, 6>> rows_;
-  std::map<std::uint32_t, double> roll_;
+  struct Row {
+    std::array<double, 6> v{};
+    double roll{0.0};  // ∫ p dt from the first row
+  };
+  struct Bracket {
+    const Row& lo;
+    const Row& hi;
+    double f;       // (us - lo) / (hi - lo), 0 at a row
+    double span_s;  // hi - lo, s
+  };
+  /// The rows around `us` (the row itself twice at a row's microsecond).
+  std::optional<Bracket> bracket(std::uint32_t us) const {
+    const auto it = rows_.lower_bound(us);
+    if (it == rows_.end()) return std::nullopt;
+    if (it->first == us) return Bracket{it->second, it->second, 0.0, 0.0};
+    if (it == rows_.begin()) return std::nullopt;
+    const auto lo = std::prev(it);
+    const double span = static_cast<double>(it->first - lo->first);
+    return Bracket{lo->second, it->second, static_cast<double>(us - lo->first) / span, span * 1e-6};
+  }
+
+  std::map<std::uint32_t, Row> rows_;
 };
 
 }  // namespace capture

@@ -18,9 +18,8 @@
 // axis's own NIS of (w_a, alpha_a) (chi^2, 2 dof), every step: an event on one axis is diluted
 // in the 6-dof NIS. When either is above its innovation_false_alarm point, the process noise
 // of this step is opened, on the axes whose own innovation is alarming (all three where none
-// is alone),
-// by the smallest factor (a power of 2, up to 2^80) that brings those axes' own NIS to a
-// quarter of its expectation: a spin-up or a kick opens the filter on its axis for as long as
+// is alone), by the smallest factor (a power of 2, up to 2^80) that brings those axes' own
+// NIS to a quarter of its expectation: a spin-up or a kick opens the filter on its axis for as long as
 // the innovations say so, and it closes again by itself; the other axes keep filtering.
 // Sign: the data of a sign-ambiguous estimate (fixed-only, cos ~ 0) do not tell w from -w, so
 // the filter takes the sign its prediction is nearer; an estimate whose sign is determined and

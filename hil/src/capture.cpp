@@ -172,8 +172,8 @@ CaptureResult read_capture(std::istream& in, const std::string& name,
       ++r.roll_state_frames;
       // It belongs to the rate-state frame just before it (same counter and time); one
       // without (rate_state = false, or its rate state lost) has no row to go to.
-      if (have_rs && !rs_roll.empty() && !rs_roll.back() && last_counter &&
-          *last_counter == s.counter && last_ts && *last_ts == s.timestamp_us) {
+      if (!rs_roll.empty() && !rs_roll.back() && last_counter == s.counter &&
+          last_ts == s.timestamp_us) {
         rs_roll.back() = std::make_pair(s.roll, static_cast<double>(s.roll_sigma));
       } else {
         ++r.roll_state_unpaired;
@@ -226,8 +226,7 @@ CaptureResult read_capture(std::istream& in, const std::string& name,
 
   if (r.rate_state_frames > 0) {
     r.used_rate_state = true;
-    bool roll = false;
-    for (const auto& x : rs_roll) roll = roll || x.has_value();
+    const bool roll = r.roll_state_frames > r.roll_state_unpaired;  // some went to a row
     r.roll_columns = roll;
     r.rates_csv =
         "t,p,q,r,pdot,qdot,rdot,sigma_p,sigma_q,sigma_r,sigma_pdot,sigma_qdot,sigma_rdot,"

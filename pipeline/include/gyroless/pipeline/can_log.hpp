@@ -1,7 +1,7 @@
 // The replay's candump output (docs/file-formats.md, "Output candump log"): the frames the
 // daemon would send for each fused estimate, CANaerospace + rate state + the filter's roll
-// state (can::RateOutput), and a
-// health frame every [can] health_period_s of sample time, as a can-utils candump log.
+// state (can::RateOutput), and a health frame every [can] health_period_s of sample time, as
+// a can-utils candump log.
 #pragma once
 
 #include "gyroless/can/candump.hpp"
