@@ -16,11 +16,16 @@
 // optimal gain; the test Filter.StructuredUpdateIsTheTextbookKalmanUpdate holds it to that.
 // Innovation consistency: NIS = nu^T S^-1 nu (chi^2, 6 dof on a correct model), and each
 // axis's own NIS of (w_a, alpha_a) (chi^2, 2 dof), every step: an event on one axis is diluted
-// in the 6-dof NIS. When either is above its innovation_false_alarm point, the process noise
-// of this step is opened, on the axes whose own innovation is alarming (all three where none
-// is alone), by the smallest factor (a power of 2, up to 2^80) that brings those axes' own
-// NIS to a quarter of its expectation: a spin-up or a kick opens the filter on its axis for as long as
-// the innovations say so, and it closes again by itself; the other axes keep filtering.
+// in the 6-dof NIS. And each axis's drift: the fading mean m_a <- l m_a + (1 - l) v_a of its
+// whitened innovation v_a = L_a^-1 nu_a (L_a the Cholesky factor of that axis's 2x2 block of
+// S). On a consistent filter the v_a are white N(0, I), so (1 + l)/(1 - l) |m_a|^2 is chi^2
+// with 2 dof too; a lag that builds over a few steps (the slow start of a kick) moves the mean
+// before any one innovation is an outlier. When any is above its innovation_false_alarm
+// point, the process noise of this step is opened, on the axes whose own innovation is
+// alarming (all three where none is alone), by the smallest factor (a power of 2, up to 2^80)
+// that brings those axes' own NIS to a quarter of its expectation: a spin-up or a kick opens
+// the filter on its axis for as long as the innovations say so, and it closes again by
+// itself; the other axes keep filtering.
 // Sign: the data of a sign-ambiguous estimate (fixed-only, cos ~ 0) do not tell w from -w, so
 // the filter takes the sign its prediction is nearer; an estimate whose sign is determined and
 // whose innovation only -w explains (the filter's rate has the wrong sign) restarts it.
@@ -52,6 +57,11 @@ constexpr int kMaxOpening = 80;
 /// seeds (not the tests' seeds): the expectation itself (2) left the kick axis's alpha at
 /// 1.6x per-sample on the worst seed, a quarter at 1.37-1.50x.
 constexpr double kOpenedAxisNis = 0.5;
+/// The drift's fading factor l (memory (1 + l)/(1 - l) = 7 steps, 3.5 ms at 2 kHz). Chosen on
+/// the same 24 seeds: with the single-step tests alone, the kick's q-dot was 1.53x per-sample
+/// on the worst seed (2 clusters), the filter lagging for 5 steps before it opened; with the
+/// drift, 1.10x (0.65: 1.10x; 0.85: 1.05-1.10x). The steady state is unchanged (within 0.003).
+constexpr double kDriftMemory = 0.75;
 
 Vec6 measurement_of(const Estimate& m) noexcept {
   Vec6 z;
@@ -61,18 +71,21 @@ Vec6 measurement_of(const Estimate& m) noexcept {
 
 Mat6 symmetric(const Mat6& c) noexcept { return 0.5 * (c + c.transpose()); }
 
-/// The NIS of one axis's (w_a, alpha_a) innovation, in closed form (it is computed every
-/// step): +inf where its 2x2 block of S is not positive definite.
-double axis_nis(const Mat10& p_pred, const Mat6& r, const Vec6& z, const Vec10& x_pred,
-                int a) noexcept {
+/// One axis's whitened (w_a, alpha_a) innovation v = L^-1 nu (L the Cholesky factor of its
+/// 2x2 block of S), in closed form: it is computed every step. False where that block is not
+/// positive definite.
+bool axis_innovation(const Mat10& p_pred, const Mat6& r, const Vec6& z, const Vec10& x_pred, int a,
+                     Eigen::Vector2d& v) noexcept {
   const int iw = kW + a, ia = kAlpha + a;
   const double s11 = p_pred(iw, iw) + r(a, a);
   const double s12 = p_pred(iw, ia) + r(a, 3 + a);
   const double s22 = p_pred(ia, ia) + r(3 + a, 3 + a);
-  const double det = s11 * s22 - s12 * s12;
-  if (!(s11 > 0.0) || !(det > 0.0)) return std::numeric_limits<double>::infinity();
-  const double n1 = z[a] - x_pred[iw], n2 = z[3 + a] - x_pred[ia];
-  return (s22 * n1 * n1 - 2.0 * s12 * n1 * n2 + s11 * n2 * n2) / det;
+  if (!(s11 > 0.0)) return false;
+  const double l11 = std::sqrt(s11), l21 = s12 / l11, d = s22 - l21 * l21;
+  if (!(d > 0.0)) return false;
+  v[0] = (z[a] - x_pred[iw]) / l11;
+  v[1] = (z[3 + a] - x_pred[ia] - l21 * v[0]) / std::sqrt(d);
+  return true;
 }
 
 /// b := L^-1 b, L the lower triangle of a Cholesky factorisation's matrixLLT().
@@ -238,6 +251,7 @@ void RateFilter::start(const Estimate& m, bool keep_roll) noexcept {
   p_.block<3, 3>(kJerk, kJerk) = Mat3::Identity() * options_.jerk_radps3 * options_.jerk_radps3;
   t_ = m.t;
   opening_ = Vec3::Ones();
+  drift_.setZero();
   initialised_ = true;
 }
 
@@ -346,9 +360,20 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     nis = innovation(p_pred);
   }
   // Each axis on its own too: a single-axis deviation at the 2-dof alarm point (18.4 at
-  // 1e-4) leaves the 6-dof NIS near 22, below its 27.9; a kick was found only late.
+  // 1e-4) leaves the 6-dof NIS near 22, below its 27.9; a kick was found only late. And each
+  // axis's drift, which finds a lag that grows by less than an outlier per step.
   bool alarming[3] = {};
-  for (int a = 0; a < 3; ++a) alarming[a] = axis_nis(p_pred, r, z, x_pred, a) > axis_nis_limit_;
+  constexpr double kDriftScale = (1.0 + kDriftMemory) / (1.0 - kDriftMemory);
+  for (int a = 0; a < 3; ++a) {
+    Eigen::Vector2d va;
+    if (!axis_innovation(p_pred, r, z, x_pred, a, va)) {
+      alarming[a] = true;
+      continue;
+    }
+    drift_.col(a) = kDriftMemory * drift_.col(a) + (1.0 - kDriftMemory) * va;
+    alarming[a] = va.squaredNorm() > axis_nis_limit_ ||
+                  kDriftScale * drift_.col(a).squaredNorm() > axis_nis_limit_;
+  }
   if (nis > nis_limit_ || alarming[0] || alarming[1] || alarming[2]) {
     // The motion left the model: on the axes that left it, the smallest opening 2^k of this
     // step's process noise that makes the innovation consistent (bisection on k).
@@ -412,6 +437,9 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     }
     p_pred = fpf + opened(q, opening);
     nis = innovation(p_pred);
+    // An opened axis has taken up its lag: its drift starts again from nothing.
+    for (int a = 0; a < 3; ++a)
+      if (opening[a] > 1.0) drift_.col(a).setZero();
   }
   if (!std::isfinite(nis)) return restart();  // S not positive definite
 

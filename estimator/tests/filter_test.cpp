@@ -220,8 +220,8 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
   // The spin-up (p) and the kick (q) on 12 flights of other seeds, 1 and 2 clusters. On the
   // event's own axis the filter can at best match per-sample ML on alpha (it changes by ~130
   // of its sigmas per sample, which no jerk-random-walk model predicts): the limits
-  // (1.0x spin-up, 1.5x kick) must hold on the mean over the seeds, and no seed may be far
-  // over them. The other axes must keep filtering (opening is per axis): their mean ratio on
+  // (1.0x spin-up, 1.5x kick) must hold on the mean over the seeds; the kick's on every seed,
+  // and no seed's spin-up may be far over it. The other axes must keep filtering (opening is per axis): their mean ratio on
   // alpha stays well below 1, near the steady state's ~0.5.
   Flight flight;
   flight.events = true;
@@ -239,11 +239,12 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
         worst[e] = worst[e].cwiseMax(ratio);
       }
     }
-    const struct { const char* name; int axis; double limit; } events[2] = {{"spin-up", 0, 1.0}, {"kick", 1, 1.5}};
+    const struct { const char* name; int axis; double limit, worst; } events[2] = {{"spin-up", 0, 1.0, 1.1},
+                                                                               {"kick", 1, 1.5, 1.5}};
     for (int e = 0; e < 2; ++e) {
       for (int c = 0; c < 6; ++c) {
         EXPECT_LE(mean[e][c], events[e].limit) << clusters << " clusters, " << events[e].name << ", component " << c;
-        EXPECT_LE(worst[e][c], events[e].limit * 1.1) << clusters << " clusters, " << events[e].name << ", component " << c;
+        EXPECT_LE(worst[e][c], events[e].worst) << clusters << " clusters, " << events[e].name << ", component " << c;
       }
       for (int a = 0; a < 3; ++a) {
         if (a == events[e].axis) continue;
@@ -306,6 +307,54 @@ TEST(Filter, AnEventOnOneAxisIsFoundByThatAxisAlone) {
     ++tested;
   }
   EXPECT_GE(tested, 10);
+}
+
+TEST(Filter, ALagThatBuildsSlowlyIsFoundBeforeItIsAnOutlier) {
+  // The slow start of an event: from one step on, q-dot's measurement leaves the quiet flight
+  // by b k^2 after k steps (constant snap), which the filter follows only with a lag that
+  // grows by less than an outlier per step. Its axis's fading-mean innovation must open that
+  // axis while neither the axis's own single-step NIS (2 dof) nor the 6-dof NIS is alarming.
+  const FilterOptions options = defaults(FilterMode::kForward);
+  const double axis_limit = chi2_threshold(2, options.innovation_false_alarm);
+  const double all_limit = chi2_threshold(6, options.innovation_false_alarm);
+  const Flown run = fly(Flight{}, 1, 600, 43);
+  const double b = 0.1;  // rad/s^2 per step^2: 1/75 of per-sample alpha's sigma
+  int found_early = 0, starts = 0;
+  for (std::size_t at = 200; at < 500; at += 30, ++starts) {
+    RateFilter filter(options);
+    for (std::size_t k = 0; k < at; ++k) filter.update(run.per_sample[k]);
+    bool opened = false;
+    for (std::size_t k = at; k < at + 80 && !opened; ++k) {
+      // This step's prediction, as the filter makes it, and the single-step tests on it.
+      const RateFilter::Step& last = filter.last_step();
+      const double dt = run.per_sample[k].t - last.t;
+      const RateFilter::Mat10 f = RateFilter::transition(dt);
+      const RateFilter::Vec10 x = f * last.x;
+      const RateFilter::Mat10 p = f * last.p * f.transpose() + RateFilter::process_noise(dt, last.q);
+      Estimate m = run.per_sample[k];
+      const double steps = static_cast<double>(k - at + 1);
+      m.alpha.y() += b * steps * steps;
+      Vec6 nu;
+      nu << m.w - x.segment<3>(1), m.alpha - x.segment<3>(4);
+      const Mat6 s = p.block<6, 6>(1, 1) + m.cov;
+      const Eigen::Vector2d n(nu[1], nu[4]);
+      Eigen::Matrix2d sa;
+      sa << s(1, 1), s(1, 4), s(4, 1), s(4, 4);
+      const double axis_nis = n.dot(sa.ldlt().solve(n)), all_nis = nu.dot(s.ldlt().solve(nu));
+      filter.update(m);
+      const Vec3 q = filter.last_step().q;
+      if (q.y() > q.x()) {
+        opened = true;
+        if (axis_nis < axis_limit && all_nis < all_limit) ++found_early;
+        EXPECT_EQ(q.x(), q.z()) << "start " << at;  // the other axes keep filtering
+        std::printf("start %zu: opened after %g steps (offset %.0f rad/s^2), single-step NIS %.1f "
+                    "(axis) %.1f (6 dof)\n", at, steps, b * steps * steps, axis_nis, all_nis);
+      }
+    }
+    EXPECT_TRUE(opened) << "start " << at;
+  }
+  // Found by its drift on (nearly) every start; a noise excursion may find one a step early.
+  EXPECT_GE(found_early, starts - 1);
 }
 
 TEST(Filter, ForwardIsCausal) {

@@ -41,10 +41,11 @@ struct FilterOptions {
   /// which lets it change by its own amplitude within one period of the fastest mode.
   double jerk_radps3{1e4};
   double bandwidth_hz{10.0};
-  /// Innovation consistency: an innovation whose squared Mahalanobis distance (6 degrees of
-  /// freedom) exceeds the chi^2 point of this probability says the motion left the model (a
-  /// spin-up, a kick): the process noise of that step is opened until the innovation is
-  /// consistent again.
+  /// Innovation consistency: an innovation whose squared Mahalanobis distance exceeds the
+  /// chi^2 point of this probability (6 degrees of freedom; 2 for one axis's own (w_a,
+  /// alpha_a), alone or as its fading mean over the last few steps) says the motion left the
+  /// model (a spin-up, a kick): the process noise of that step is opened until the
+  /// innovation is consistent again.
   double innovation_false_alarm{1e-4};
   /// A gap between usable estimates longer than this restarts the filter (the prediction's
   /// uncertainty is then larger than one measurement's anyway). The roll angle continues.
@@ -121,6 +122,9 @@ class RateFilter {
   Step step_;
   bool fused_{false};
   Vec3 opening_{Vec3::Ones()}; // the last step's opening of the process noise, per axis
+  /// Per body axis (columns), the fading mean of its whitened (w_a, alpha_a) innovation:
+  /// zero-mean while the model holds, drifting when the filter starts to lag.
+  Eigen::Matrix<double, 2, 3> drift_{Eigen::Matrix<double, 2, 3>::Zero()};
   double q_dt_{-1.0};          // the step q_step_ = process_noise(q_dt_, q_) is for
   Mat10 q_step_{Mat10::Zero()};
 };
