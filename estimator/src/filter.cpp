@@ -25,7 +25,9 @@
 // alarming (all three where none is alone), by the smallest factor (a power of 2, up to 2^80)
 // that brings those axes' own NIS to a quarter of its expectation: a spin-up or a kick opens
 // the filter on its axis for as long as the innovations say so, and it closes again by
-// itself; the other axes keep filtering.
+// itself; the other axes keep filtering. An opening persists into the next steps, halving
+// each, but never above what covers the vehicle's sustained snap s (s^2 dt / q): a jump of
+// the jerk is taken in its step, and the ramp after it is filtered again.
 // Sign: the data of a sign-ambiguous estimate (fixed-only, cos ~ 0) do not tell w from -w, so
 // the filter takes the sign its prediction is nearer; an estimate whose sign is determined and
 // whose innovation only -w explains (the filter's rate has the wrong sign) restarts it.
@@ -305,6 +307,10 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   if (dt != q_dt_) {  // the sample period is nearly always the last one's
     q_dt_ = dt;
     q_step_ = process_noise(dt, q_);
+    // The opening o at which the white snap's jerk increment over one step, sqrt(o q dt),
+    // is the sustained snap's s dt; to the nearest power of 2, as every opening is.
+    const double cover = options_.sustained_snap_radps4 * options_.sustained_snap_radps4 * dt / q_;
+    persist_cap_ = cover > 1.0 ? std::ldexp(1.0, static_cast<int>(std::lround(std::log2(cover)))) : 1.0;
   }
   const Mat10& q = q_step_;
   // Start again from this estimate (with the sign chosen so far), the roll angle predicted
@@ -354,7 +360,9 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   }
   // An opening persists, halving each step, unless the innovation asks for more: a motion
   // that left the model once (the start of a spin-up or kick) is still leaving it next step.
-  Vec3 opening = (0.5 * opening_).cwiseMax(1.0);
+  // But only as far as the vehicle's sustained snap needs: the 2^27 that takes up a spin-up's
+  // first step, kept, would leave its ramp unfiltered for 27 steps.
+  Vec3 opening = (0.5 * opening_).cwiseMin(persist_cap_).cwiseMax(1.0);
   if (opening.maxCoeff() > 1.0) {
     p_pred = fpf + opened(q, opening);
     nis = innovation(p_pred);

@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <numbers>
@@ -32,6 +33,7 @@ double smooth_rate(double u) { return u <= 0.0 || u >= 1.0 ? 0.0 : 6.0 * u * (1.
 struct Flight {
   double p0{94.0}, tau{4.0};
   bool events{false};
+  bool linear_spin_up{false};  // the spin-up at constant p-dot (6 400 rad/s^2), not smoothstep
   double spin_up_t{0.2}, spin_up_s{0.010};
   double kick_t{0.35}, kick_s{0.015};
 
@@ -39,8 +41,8 @@ struct Flight {
     double p = p0 * std::exp(-t / tau), pd = -p / tau;
     if (events) {  // 30 rad/s until the spin-up, 94 after it
       const double u = (t - spin_up_t) / spin_up_s;
-      p = 30.0 + 64.0 * smooth(u);
-      pd = 64.0 * smooth_rate(u) / spin_up_s;
+      p = 30.0 + 64.0 * (linear_spin_up ? std::clamp(u, 0.0, 1.0) : smooth(u));
+      pd = 64.0 * (linear_spin_up ? (u > 0.0 && u < 1.0 ? 1.0 : 0.0) : smooth_rate(u)) / spin_up_s;
     }
     const std::complex<double> i(0.0, 1.0);
     std::complex<double> z = 0.0, zd = 0.0;
@@ -255,6 +257,32 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
                   mean[e][0], mean[e][1], mean[e][2], mean[e][3], mean[e][4], mean[e][5],
                   worst[e][0], worst[e][1], worst[e][2], worst[e][3], worst[e][4], worst[e][5]);
     }
+  }
+}
+
+TEST(Filter, TheRampAfterAJumpIsFilteredAgain) {
+  // A spin-up at constant p-dot: a jump of 6 400 rad/s^2 in one sample (opened by ~2^27), then
+  // a ramp the model predicts exactly. The opening must not persist at the jump's size
+  // (halving, it would take 27 samples, longer than the ramp): inside the ramp, from 3 ms
+  // after its start to 2 ms before its end, the filter is back below per-sample ML on p
+  // (about 0.45x, as in steady flight; with the jump's opening kept, 0.96-0.98x) and on p-dot.
+  Flight flight;
+  flight.events = true;
+  flight.linear_spin_up = true;
+  const double from = flight.spin_up_t + 0.003, to = flight.spin_up_t + flight.spin_up_s - 0.002;
+  for (const int clusters : {1, 2}) {
+    const int seeds = 12;
+    Vec6 mean = Vec6::Zero();
+    for (int seed = 0; seed < seeds; ++seed) {
+      const Flown run = fly(flight, clusters, 500, 3000 + static_cast<std::uint64_t>(seed));
+      const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
+      mean += rms(run, fwd, from, to).cwiseQuotient(rms(run, run.per_sample, from, to)) / seeds;
+    }
+    EXPECT_LE(mean[0], 0.6) << clusters << " clusters: p inside the ramp";
+    EXPECT_LE(mean[3], 0.9) << clusters << " clusters: p-dot inside the ramp";
+    std::printf("%d clusters, inside a constant-p-dot spin-up over %d seeds: forward / per-sample "
+                "%.3f %.3f %.3f | %.3f %.3f %.3f\n", clusters, seeds, mean[0], mean[1], mean[2],
+                mean[3], mean[4], mean[5]);
   }
 }
 

@@ -41,6 +41,12 @@ struct FilterOptions {
   /// which lets it change by its own amplitude within one period of the fastest mode.
   double jerk_radps3{1e4};
   double bandwidth_hz{10.0};
+  /// The largest angular snap the vehicle sustains over many samples (the ramp of a spin-up or
+  /// a kick; a smoothstep change of dw over T has 12 dw / T^3): an opening of the process noise
+  /// persists from step to step at most as far as covers it, s^2 dt / q. A larger opening (the
+  /// jerk step that starts a spin-up) is taken in its one step. The design vehicle's spin-up,
+  /// 30 -> 94 rad/s in 10 ms, has 7.7e8.
+  double sustained_snap_radps4{1e9};
   /// Innovation consistency: an innovation whose squared Mahalanobis distance exceeds the
   /// chi^2 point of this probability (6 degrees of freedom; 2 for one axis's own (w_a,
   /// alpha_a), alone or as its fading mean over the last few steps) says the motion left the
@@ -127,6 +133,7 @@ class RateFilter {
   Eigen::Matrix<double, 2, 3> drift_{Eigen::Matrix<double, 2, 3>::Zero()};
   double q_dt_{-1.0};          // the step q_step_ = process_noise(q_dt_, q_) is for
   Mat10 q_step_{Mat10::Zero()};
+  double persist_cap_{1.0};    // the largest opening that persists over q_dt_ (a power of 2)
 };
 
 /// The fixed-interval smoother: feed every estimate of a recording with add(), then smooth().
