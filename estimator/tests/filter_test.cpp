@@ -168,6 +168,27 @@ void expect_honest(const Flown& run, const std::vector<Estimate>& est, double fr
   }
 }
 
+/// The single-step innovation tests of measurement m against the filter's prediction from its
+/// last fused step (recomputed densely): the NIS of q's axis alone (w_y, alpha_y: 2 dof) and of
+/// all six (6 dof).
+struct SingleStepNis {
+  double axis_y{0.0};
+  double all{0.0};
+};
+SingleStepNis single_step_nis(const RateFilter::Step& last, const Estimate& m) {
+  const double dt = m.t - last.t;
+  const RateFilter::Mat10 f = RateFilter::transition(dt);
+  const RateFilter::Vec10 x = f * last.x;
+  const RateFilter::Mat10 p = f * last.p * f.transpose() + RateFilter::process_noise(dt, last.q);
+  Vec6 nu;
+  nu << m.w - x.segment<3>(1), m.alpha - x.segment<3>(4);
+  const Mat6 s = p.block<6, 6>(1, 1) + m.cov;
+  const Eigen::Vector2d n(nu[1], nu[4]);
+  Eigen::Matrix2d sa;
+  sa << s(1, 1), s(1, 4), s(4, 1), s(4, 4);
+  return {n.dot(sa.ldlt().solve(n)), nu.dot(s.ldlt().solve(nu))};
+}
+
 TEST(Filter, ForwardAndSmootherBeatPerSampleOnAConingRocket) {
   // The flight: 1 and 2 clusters, ML, information fusion, RMS over 0.1-0.5 s. The
   // reference filter reaches 0.49x (causal) and 0.31x (smoother, no jerk state) on the rates.
@@ -223,8 +244,8 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
   // event's own axis the filter can at best match per-sample ML on alpha (it changes by ~130
   // of its sigmas per sample, which no jerk-random-walk model predicts): the limits
   // (1.0x spin-up, 1.5x kick) must hold on the mean over the seeds; the kick's on every seed,
-  // and no seed's spin-up may be far over it. The other axes must keep filtering (opening is per axis): their mean ratio on
-  // alpha stays well below 1, near the steady state's ~0.5.
+  // and no seed's spin-up may be far over it. The other axes must keep filtering (opening is
+  // per axis): their mean ratio on alpha stays well below 1, near the steady state's ~0.5.
   Flight flight;
   flight.events = true;
   for (const int clusters : {1, 2}) {
@@ -302,31 +323,18 @@ TEST(Filter, AnEventOnOneAxisIsFoundByThatAxisAlone) {
     // The prediction of step `at`, as the filter makes it.
     const RateFilter::Step& last = filter.last_step();
     if (last.q.maxCoeff() != last.q.minCoeff()) continue;  // an opened step: not quiet
-    const double dt = run.per_sample[at].t - last.t;
-    const RateFilter::Mat10 f = RateFilter::transition(dt);
-    const RateFilter::Vec10 x = f * last.x;
-    const RateFilter::Mat10 p = f * last.p * f.transpose() + RateFilter::process_noise(dt, last.q);
-    const auto nis_of = [&](const Estimate& m, bool one_axis) {
-      Vec6 nu;
-      nu << m.w - x.segment<3>(1), m.alpha - x.segment<3>(4);
-      const Mat6 s = p.block<6, 6>(1, 1) + m.cov;
-      if (!one_axis) return nu.dot(s.ldlt().solve(nu));
-      Eigen::Vector2d n(nu[1], nu[4]);
-      Eigen::Matrix2d sa;
-      sa << s(1, 1), s(1, 4), s(4, 1), s(4, 4);
-      return n.dot(sa.ldlt().solve(n));
-    };
     Estimate m = run.per_sample[at];
-    if (nis_of(m, false) > 6.0) continue;  // a quiet step (its NIS below its mean + 0)
-    double lo = 0.0, hi = 1e4;             // q-dot offset with the axis NIS at 22
+    if (single_step_nis(last, m).all > 6.0) continue;  // a quiet step (its NIS below its mean + 0)
+    double lo = 0.0, hi = 1e4;                         // q-dot offset with the axis NIS at 22
     for (int i = 0; i < 100; ++i) {
       Estimate t = m;
       t.alpha.y() += 0.5 * (lo + hi);
-      (nis_of(t, true) < 22.0 ? lo : hi) = 0.5 * (lo + hi);
+      (single_step_nis(last, t).axis_y < 22.0 ? lo : hi) = 0.5 * (lo + hi);
     }
     m.alpha.y() += lo;
-    ASSERT_GT(nis_of(m, true), axis_limit);
-    if (nis_of(m, false) >= all_limit) continue;  // this one the 6-dof test finds as well
+    const SingleStepNis nis = single_step_nis(last, m);
+    ASSERT_GT(nis.axis_y, axis_limit);
+    if (nis.all >= all_limit) continue;  // this one the 6-dof test finds as well
     const FilteredEstimate out = filter.update(m);
     const Vec3 q = filter.last_step().q;
     EXPECT_GT(out.inflation, 1.0) << "step " << at;
@@ -353,30 +361,18 @@ TEST(Filter, ALagThatBuildsSlowlyIsFoundBeforeItIsAnOutlier) {
     for (std::size_t k = 0; k < at; ++k) filter.update(run.per_sample[k]);
     bool opened = false;
     for (std::size_t k = at; k < at + 80 && !opened; ++k) {
-      // This step's prediction, as the filter makes it, and the single-step tests on it.
-      const RateFilter::Step& last = filter.last_step();
-      const double dt = run.per_sample[k].t - last.t;
-      const RateFilter::Mat10 f = RateFilter::transition(dt);
-      const RateFilter::Vec10 x = f * last.x;
-      const RateFilter::Mat10 p = f * last.p * f.transpose() + RateFilter::process_noise(dt, last.q);
       Estimate m = run.per_sample[k];
       const double steps = static_cast<double>(k - at + 1);
       m.alpha.y() += b * steps * steps;
-      Vec6 nu;
-      nu << m.w - x.segment<3>(1), m.alpha - x.segment<3>(4);
-      const Mat6 s = p.block<6, 6>(1, 1) + m.cov;
-      const Eigen::Vector2d n(nu[1], nu[4]);
-      Eigen::Matrix2d sa;
-      sa << s(1, 1), s(1, 4), s(4, 1), s(4, 4);
-      const double axis_nis = n.dot(sa.ldlt().solve(n)), all_nis = nu.dot(s.ldlt().solve(nu));
+      const SingleStepNis nis = single_step_nis(filter.last_step(), m);  // before the update
       filter.update(m);
       const Vec3 q = filter.last_step().q;
       if (q.y() > q.x()) {
         opened = true;
-        if (axis_nis < axis_limit && all_nis < all_limit) ++found_early;
+        if (nis.axis_y < axis_limit && nis.all < all_limit) ++found_early;
         EXPECT_EQ(q.x(), q.z()) << "start " << at;  // the other axes keep filtering
         std::printf("start %zu: opened after %g steps (offset %.0f rad/s^2), single-step NIS %.1f "
-                    "(axis) %.1f (6 dof)\n", at, steps, b * steps * steps, axis_nis, all_nis);
+                    "(axis) %.1f (6 dof)\n", at, steps, b * steps * steps, nis.axis_y, nis.all);
       }
     }
     EXPECT_TRUE(opened) << "start " << at;
