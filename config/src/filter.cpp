@@ -15,8 +15,8 @@ void parse_filter(TableReader& r, Config& cfg) {
   if (auto v = r.real("bandwidth_hz", Need::kOptional, within(0.01, 1e4, "Hz"))) {
     f.bandwidth_hz = *v;
   }
-  if (auto v = r.real("sustained_snap_radps4", Need::kOptional, within(1.0, 1e15, "rad/s^4"))) {
-    f.sustained_snap_radps4 = *v;
+  if (auto v = r.real("sustained_crackle_radps5", Need::kOptional, within(1.0, 1e18, "rad/s^5"))) {
+    f.sustained_crackle_radps5 = *v;
   }
   if (auto v = r.real("innovation_false_alarm", Need::kOptional, within(1e-12, 0.1, ""))) {
     f.innovation_false_alarm = *v;

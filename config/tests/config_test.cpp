@@ -683,7 +683,7 @@ TEST(ConfigFilter, OffByDefaultWithTheDocumentedValues) {
   EXPECT_EQ(f.mode, FilterMode::kOff);
   EXPECT_DOUBLE_EQ(f.jerk_radps3, 1e4);
   EXPECT_DOUBLE_EQ(f.bandwidth_hz, 10.0);
-  EXPECT_DOUBLE_EQ(f.sustained_snap_radps4, 1e9);
+  EXPECT_DOUBLE_EQ(f.sustained_crackle_radps5, 3e11);
   EXPECT_DOUBLE_EQ(f.innovation_false_alarm, 1e-4);
   EXPECT_DOUBLE_EQ(f.reset_gap_s, 0.05);
 }
@@ -694,13 +694,13 @@ TEST(ConfigFilter, EveryKeyIsRead) {
                                    std::pair{"smoother", FilterMode::kSmoother}}) {
     const Config c = parse_config(std::string(kValid) + "\n[filter]\nmode = \"" + name +
                                       "\"\njerk_radps3 = 2e4\nbandwidth_hz = 25\n"
-                                      "sustained_snap_radps4 = 3e8\n"
+                                      "sustained_crackle_radps5 = 3e10\n"
                                       "innovation_false_alarm = 1e-6\nreset_gap_s = 0.2\n",
                                   "config.toml");
     EXPECT_EQ(c.filter.mode, mode) << name;
     EXPECT_DOUBLE_EQ(c.filter.jerk_radps3, 2e4);
     EXPECT_DOUBLE_EQ(c.filter.bandwidth_hz, 25.0);
-    EXPECT_DOUBLE_EQ(c.filter.sustained_snap_radps4, 3e8);
+    EXPECT_DOUBLE_EQ(c.filter.sustained_crackle_radps5, 3e10);
     EXPECT_DOUBLE_EQ(c.filter.innovation_false_alarm, 1e-6);
     EXPECT_DOUBLE_EQ(c.filter.reset_gap_s, 0.2);
   }
@@ -746,8 +746,8 @@ TEST(ConfigFilter, BadValuesNameTheirLine) {
                 "off, forward, smoother");
   expect_single(diagnostics_of(base + "jerk_radps3 = 0\n"), 19, "filter.jerk_radps3", "rad/s^3");
   expect_single(diagnostics_of(base + "bandwidth_hz = -1\n"), 19, "filter.bandwidth_hz", "Hz");
-  expect_single(diagnostics_of(base + "sustained_snap_radps4 = 0.5\n"), 19,
-                "filter.sustained_snap_radps4", "rad/s^4");
+  expect_single(diagnostics_of(base + "sustained_crackle_radps5 = 0.5\n"), 19,
+                "filter.sustained_crackle_radps5", "rad/s^5");
   expect_single(diagnostics_of(base + "innovation_false_alarm = 0.5\n"), 19,
                 "filter.innovation_false_alarm", "0.1");
   expect_single(diagnostics_of(base + "reset_gap_s = 0\n"), 19, "filter.reset_gap_s", "s");

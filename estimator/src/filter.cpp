@@ -1,16 +1,18 @@
 // The causal motion-model filter (docs/estimators.md, "Filter"; filter.hpp for the model).
 //
-// State x = (phi, w, alpha, j), 10 entries (indices 0, 1-3, 4-6, 7-9). Per body axis the chain
-// rate -> acceleration -> jerk (and, on x, roll angle -> rate) is an integrator chain driven by
-// white snap of spectral density q:
-//   F(dt): w += alpha dt + j dt^2/2,  alpha += j dt,  phi += p dt + alpha_x dt^2/2 + j_x dt^3/6,
-//   Q(dt)_ab = q dt^(7 - la - lb) / ((3 - la)! (3 - lb)! (7 - la - lb)),
-// where la is the derivative order of entry a (phi 0, w 1, alpha 2, j 3) on the same axis, and
-// 0 between axes: the covariance of the 3-fold integrated white noise.
+// State x = (phi, w, alpha, j, s), 13 entries (indices 0, 1-3, 4-6, 7-9, 10-12): the entry of
+// derivative order l (phi 0, w 1, alpha 2, j 3, s 4; T = kFilterTopOrder = 4 the highest) on
+// body axis a is at_order(l, a). Per body axis the chain rate -> acceleration -> jerk -> snap
+// (and, on x, roll angle -> rate) is an integrator chain driven by white crackle of spectral
+// density q:
+//   F(dt): x_l += sum over m >= 1 of x_(l+m) dt^m / m!   (phi likewise, from the x axis),
+//   Q(dt)_ab = q dt^(2T+1 - la - lb) / ((T - la)! (T - lb)! (2T+1 - la - lb)),
+// where la is the derivative order of entry a on the same axis, and 0 between axes: the
+// covariance of the T-fold integrated white noise.
 // Measurement: z = (w, alpha) of the estimate, R its covariance, H selects entries 1-6.
 // The arithmetic uses the structure (the hot path of a live daemon, emulated slowly in a
-// guest): F P F^T as row and column operations of the chain (about 250 multiplications, not
-// 2 000), and the update from one Cholesky factor L of S = H P H^T + R: with W = L^-1 H P and
+// guest): F P F^T as column then row operations of the chain (about 600 multiplications, not
+// 4 400), and the update from one Cholesky factor L of S = H P H^T + R: with W = L^-1 H P and
 // v = L^-1 nu,  NIS = v^T v,  x += W^T v,  P -= W^T W,  the optimal-gain update
 // P - K S K^T (K = P H^T S^-1), symmetric by construction. The Joseph form equals it for the
 // optimal gain; the test Filter.StructuredUpdateIsTheTextbookKalmanUpdate holds it to that.
@@ -22,12 +24,12 @@
 // with 2 dof too; a lag that builds over a few steps (the slow start of a kick) moves the mean
 // before any one innovation is an outlier. When any is above its innovation_false_alarm
 // point, the process noise of this step is opened, on the axes whose own innovation is
-// alarming (all three where none is alone), by the smallest factor (a power of 2, up to 2^80)
+// alarming (all three where none is alone), by the smallest factor (a power of 2, up to 2^56)
 // that brings those axes' own NIS to a quarter of its expectation: a spin-up or a kick opens
 // the filter on its axis for as long as the innovations say so, and it closes again by
 // itself; the other axes keep filtering. An opening persists into the next steps, halving
-// each, but never above what covers the vehicle's sustained snap s (s^2 dt / q): a jump of
-// the jerk is taken in its step, and the ramp after it is filtered again.
+// each, but never above what covers the vehicle's sustained crackle c (c^2 dt / q): a jump of
+// the jerk or snap is taken in its step, and the ramp after it is filtered again.
 // Sign: the data of a sign-ambiguous estimate (fixed-only, cos ~ 0) do not tell w from -w, so
 // the filter takes the sign its prediction is nearer; an estimate whose sign is determined and
 // whose innovation only -w explains (the filter's rate has the wrong sign) restarts it.
@@ -38,6 +40,7 @@
 #include <Eigen/Cholesky>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -46,13 +49,24 @@ namespace gyroless {
 
 namespace {
 
-using Vec10 = RateFilter::Vec10;
-using Mat10 = RateFilter::Mat10;
+using StateVec = RateFilter::StateVec;
+using StateMat = RateFilter::StateMat;
 
-constexpr int kPhi = 0, kW = 1, kAlpha = 4, kJerk = 7;
-/// Largest opening of the process noise, as a power of 2 (2^80 ~ 1e24: from a steady state it
-/// lets alpha jump by 10^5 rad/s^2 in one 0.5 ms step).
-constexpr int kMaxOpening = 80;
+constexpr int kPhi = 0, kW = 1, kAlpha = 4;
+constexpr int kTop = kFilterTopOrder;
+/// The state index of derivative order l (1: w ... kTop) on body axis a.
+constexpr int at_order(int l, int a) noexcept { return 1 + 3 * (l - 1) + a; }
+/// dt^m / m!, m = 0 .. kTop.
+std::array<double, kTop + 1> taylor(double dt) noexcept {
+  std::array<double, kTop + 1> c{};
+  c[0] = 1.0;
+  for (int m = 1; m <= kTop; ++m) c[static_cast<std::size_t>(m)] = c[static_cast<std::size_t>(m - 1)] * dt / m;
+  return c;
+}
+/// Largest opening of the process noise, as a power of 2 (2^56 ~ 7e16: from a steady state it
+/// lets alpha jump by 10^6 rad/s^2 in one 0.5 ms step; beyond that the filter restarts from
+/// the estimate).
+constexpr int kMaxOpening = 56;
 /// The opened step's innovation on each opened axis (w_a, alpha_a: 2 degrees of freedom,
 /// expectation 2): a quarter of it, so that an opened filter follows the motion rather than
 /// trailing it. Chosen on the spin-up and kick of estimator/tests/filter_test.cpp over 24
@@ -76,7 +90,7 @@ Mat6 symmetric(const Mat6& c) noexcept { return 0.5 * (c + c.transpose()); }
 /// One axis's whitened (w_a, alpha_a) innovation v = L^-1 nu (L the Cholesky factor of its
 /// 2x2 block of S), in closed form: it is computed every step. False where that block is not
 /// positive definite.
-bool axis_innovation(const Mat10& p_pred, const Mat6& r, const Vec6& z, const Vec10& x_pred, int a,
+bool axis_innovation(const StateMat& p_pred, const Mat6& r, const Vec6& z, const StateVec& x_pred, int a,
                      Eigen::Vector2d& v) noexcept {
   const int iw = kW + a, ia = kAlpha + a;
   const double s11 = p_pred(iw, iw) + r(a, a);
@@ -115,43 +129,45 @@ double mahalanobis(const Mat6& s, const Vec6& nu) noexcept {
 }
 
 /// F x over dt, by the chain (transition() is F itself).
-Vec10 predict_state(const Vec10& x, double dt) noexcept {
-  const double h = 0.5 * dt * dt;
-  Vec10 out = x;
-  out[kPhi] += dt * x[kW] + h * x[kAlpha] + (dt * h / 3.0) * x[kJerk];
-  for (int a = 0; a < 3; ++a) {
-    out[kW + a] += dt * x[kAlpha + a] + h * x[kJerk + a];
-    out[kAlpha + a] += dt * x[kJerk + a];
-  }
+StateVec predict_state(const StateVec& x, double dt) noexcept {
+  const auto c = taylor(dt);
+  StateVec out = x;
+  for (int l = 1; l <= kTop; ++l) out[kPhi] += c[static_cast<std::size_t>(l)] * x[at_order(l, 0)];
+  for (int a = 0; a < 3; ++a)
+    for (int l = 1; l < kTop; ++l)
+      for (int m = 1; l + m <= kTop; ++m) out[at_order(l, a)] += c[static_cast<std::size_t>(m)] * x[at_order(l + m, a)];
   return out;
 }
 
-/// F P F^T over dt, by rows (F P) then columns ((F P) F^T), symmetrised.
-Mat10 predict_covariance(const Mat10& p, double dt) noexcept {
-  const double h = 0.5 * dt * dt, c = dt * h / 3.0;
-  Mat10 a = p;  // rows: each new row from the old rows below it in the chain
-  a.row(kPhi) += dt * p.row(kW) + h * p.row(kAlpha) + c * p.row(kJerk);
-  for (int i = 0; i < 3; ++i) {
-    a.row(kW + i) += dt * p.row(kAlpha + i) + h * p.row(kJerk + i);
-    a.row(kAlpha + i) += dt * p.row(kJerk + i);
-  }
-  Mat10 b = a;  // columns, likewise
-  b.col(kPhi) += dt * a.col(kW) + h * a.col(kAlpha) + c * a.col(kJerk);
-  for (int i = 0; i < 3; ++i) {
-    b.col(kW + i) += dt * a.col(kAlpha + i) + h * a.col(kJerk + i);
-    b.col(kAlpha + i) += dt * a.col(kJerk + i);
-  }
-  return 0.5 * (b + b.transpose());
+/// F P F^T over dt: A = P F^T by columns of the chain (column i of P F^T is the sum over j of
+/// F(i, j) P.col(j), contiguous in Eigen's column-major storage), then F A by rows; the upper
+/// triangle is the lower one's mirror (symmetric by construction).
+StateMat predict_covariance(const StateMat& p, double dt) noexcept {
+  const auto c = taylor(dt);
+  StateMat a = p;
+  for (int l = 1; l <= kTop; ++l) a.col(kPhi) += c[static_cast<std::size_t>(l)] * p.col(at_order(l, 0));
+  for (int i = 0; i < 3; ++i)
+    for (int l = 1; l < kTop; ++l)
+      for (int m = 1; l + m <= kTop; ++m)
+        a.col(at_order(l, i)) += c[static_cast<std::size_t>(m)] * p.col(at_order(l + m, i));
+  StateMat b = a;
+  for (int l = 1; l <= kTop; ++l) b.row(kPhi) += c[static_cast<std::size_t>(l)] * a.row(at_order(l, 0));
+  for (int i = 0; i < 3; ++i)
+    for (int l = 1; l < kTop; ++l)
+      for (int m = 1; l + m <= kTop; ++m)
+        b.row(at_order(l, i)) += c[static_cast<std::size_t>(m)] * a.row(at_order(l + m, i));
+  b.triangularView<Eigen::StrictlyUpper>() = b.transpose();
+  return b;
 }
 
 /// Which body axis each state is on (phi, the integral of p, is on x's chain).
-constexpr int kAxisOf[10] = {0, 0, 1, 2, 0, 1, 2, 0, 1, 2};
+constexpr int axis_of(int i) noexcept { return i == kPhi ? 0 : (i - 1) % 3; }
 
 /// Q with axis a's chain scaled by o[a] (Q is zero across axes).
-Mat10 opened(const Mat10& q, const Vec3& o) noexcept {
-  Mat10 out = q;
-  for (int j = 0; j < 10; ++j)
-    for (int i = 0; i < 10; ++i) out(i, j) *= o[kAxisOf[i]];
+StateMat opened(const StateMat& q, const Vec3& o) noexcept {
+  StateMat out = q;
+  for (int j = 0; j < kFilterStates; ++j)
+    for (int i = 0; i < kFilterStates; ++i) out(i, j) *= o[axis_of(i)];
   return out;
 }
 
@@ -179,49 +195,49 @@ const char* to_string(FilterMode m) noexcept {
 
 RateFilter::RateFilter(const FilterOptions& options) noexcept
     : options_(options),
-      q_(options.jerk_radps3 * options.jerk_radps3 * 2.0 * std::numbers::pi * options.bandwidth_hz),
+      q_(options.jerk_radps3 * options.jerk_radps3 *
+         std::pow(2.0 * std::numbers::pi * options.bandwidth_hz, 2 * (kFilterTopOrder - 3) + 1)),
       nis_limit_(chi2_threshold(6, options.innovation_false_alarm)),
       axis_nis_limit_(chi2_threshold(2, options.innovation_false_alarm)) {}
 
-Mat10 RateFilter::transition(double dt) noexcept {
-  Mat10 f = Mat10::Identity();
-  for (int a = 0; a < 3; ++a) {
-    f(kW + a, kAlpha + a) = dt;
-    f(kW + a, kJerk + a) = 0.5 * dt * dt;
-    f(kAlpha + a, kJerk + a) = dt;
-  }
-  f(kPhi, kW) = dt;
-  f(kPhi, kAlpha) = 0.5 * dt * dt;
-  f(kPhi, kJerk) = dt * dt * dt / 6.0;
+StateMat RateFilter::transition(double dt) noexcept {
+  const auto c = taylor(dt);
+  StateMat f = StateMat::Identity();
+  for (int l = 1; l <= kTop; ++l) f(kPhi, at_order(l, 0)) = c[static_cast<std::size_t>(l)];
+  for (int a = 0; a < 3; ++a)
+    for (int l = 1; l < kTop; ++l)
+      for (int m = 1; l + m <= kTop; ++m) f(at_order(l, a), at_order(l + m, a)) = c[static_cast<std::size_t>(m)];
   return f;
 }
 
-Mat10 RateFilter::process_noise(double dt, double q) noexcept {
+StateMat RateFilter::process_noise(double dt, double q) noexcept {
   return process_noise(dt, Vec3::Constant(q));
 }
 
-Mat10 RateFilter::process_noise(double dt, const Vec3& q) noexcept {
-  constexpr double kFactorial[4] = {1.0, 1.0, 2.0, 6.0};
-  double power_of[8];
+StateMat RateFilter::process_noise(double dt, const Vec3& q) noexcept {
+  constexpr int kPowers = 2 * kTop + 2;
+  double factorial[kTop + 1], power_of[kPowers];
+  factorial[0] = 1.0;
+  for (int k = 1; k <= kTop; ++k) factorial[k] = factorial[k - 1] * k;
   power_of[0] = 1.0;
-  for (int k = 1; k < 8; ++k) power_of[k] = power_of[k - 1] * dt;
-  Mat10 out = Mat10::Zero();
+  for (int k = 1; k < kPowers; ++k) power_of[k] = power_of[k - 1] * dt;
+  StateMat out = StateMat::Zero();
   for (int axis = 0; axis < 3; ++axis) {
     // (index, derivative order) of the chain on this axis.
-    int index[4], order[4], n = 0;
+    int index[kTop + 1], order[kTop + 1], n = 0;
     if (axis == 0) {
       index[n] = kPhi;
       order[n++] = 0;
     }
-    for (const int base : {kW, kAlpha, kJerk}) {
-      index[n] = base + axis;
-      order[n++] = base == kW ? 1 : (base == kAlpha ? 2 : 3);
+    for (int l = 1; l <= kTop; ++l) {
+      index[n] = at_order(l, axis);
+      order[n++] = l;
     }
     for (int a = 0; a < n; ++a)
       for (int b = 0; b < n; ++b) {
-        const int power = 7 - order[a] - order[b];
+        const int power = 2 * kTop + 1 - order[a] - order[b];
         out(index[a], index[b]) =
-            q[axis] * power_of[power] / (kFactorial[3 - order[a]] * kFactorial[3 - order[b]] * power);
+            q[axis] * power_of[power] / (factorial[kTop - order[a]] * factorial[kTop - order[b]] * power);
       }
   }
   return out;
@@ -250,7 +266,11 @@ void RateFilter::start(const Estimate& m, bool keep_roll) noexcept {
   x_.segment<6>(kW) = measurement_of(m);
   p_.block<6, 6>(kW, kW) = symmetric(m.cov);
   // The jerk is not measured: its prior is the vehicle's jerk amplitude.
-  p_.block<3, 3>(kJerk, kJerk) = Mat3::Identity() * options_.jerk_radps3 * options_.jerk_radps3;
+  double amplitude = options_.jerk_radps3;
+  for (int l = 3; l <= kTop; ++l) {
+    for (int a = 0; a < 3; ++a) p_(at_order(l, a), at_order(l, a)) = amplitude * amplitude;
+    amplitude *= 2.0 * std::numbers::pi * options_.bandwidth_hz;
+  }
   t_ = m.t;
   opening_ = Vec3::Ones();
   drift_.setZero();
@@ -280,7 +300,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     out.estimate = m;
     if (initialised_ && std::isfinite(m.t) && m.t > t_) {  // the roll angle, predicted
       const double dt = m.t - t_;
-      const Mat10 f = transition(dt);
+      const StateMat f = transition(dt);
       out.roll_rad = f.row(kPhi).dot(x_);
       out.roll_sigma_rad = std::sqrt(std::max(
           0.0, f.row(kPhi).dot(p_ * f.row(kPhi).transpose()) + process_noise(dt, q_)(kPhi, kPhi)));
@@ -302,17 +322,19 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   }
 
   const double dt = m.t - t_;
-  const Vec10 x_pred = predict_state(x_, dt);
-  const Mat10 fpf = predict_covariance(p_, dt);
-  if (dt != q_dt_) {  // the sample period is nearly always the last one's
+  const StateVec x_pred = predict_state(x_, dt);
+  const StateMat fpf = predict_covariance(p_, dt);
+  // The sample period is nearly always the last one's, up to the rounding of the timestamps
+  // it is the difference of (1e-9 of it changes Q by 1e-8 of itself, far below its accuracy).
+  if (!(std::abs(dt - q_dt_) <= 1e-9 * q_dt_)) {
     q_dt_ = dt;
     q_step_ = process_noise(dt, q_);
-    // The opening o at which the white snap's jerk increment over one step, sqrt(o q dt),
-    // is the sustained snap's s dt; to the nearest power of 2, as every opening is.
-    const double cover = options_.sustained_snap_radps4 * options_.sustained_snap_radps4 * dt / q_;
+    // The opening o at which the white crackle's snap increment over one step, sqrt(o q dt),
+    // is the sustained crackle's c dt; to the nearest power of 2, as every opening is.
+    const double cover = options_.sustained_crackle_radps5 * options_.sustained_crackle_radps5 * dt / q_;
     persist_cap_ = cover > 1.0 ? std::ldexp(1.0, static_cast<int>(std::lround(std::log2(cover)))) : 1.0;
   }
-  const Mat10& q = q_step_;
+  const StateMat& q = q_step_;
   // Start again from this estimate (with the sign chosen so far), the roll angle predicted
   // across the step.
   const auto restart = [&]() noexcept {
@@ -334,11 +356,11 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   // The innovation nu, the Cholesky factor of its covariance S and v = L^-1 nu; NIS = |v|^2.
   Eigen::LLT<Mat6> llt;
   Vec6 v;
-  const auto innovation = [&](const Mat10& p_pred) noexcept {
+  const auto innovation = [&](const StateMat& p_pred) noexcept {
     const Vec6 nu = z - x_pred.segment<6>(kW);
     return mahalanobis(llt, p_pred.block<6, 6>(kW, kW) + r, nu, v);
   };
-  Mat10 p_pred = fpf + q;
+  StateMat p_pred = fpf + q;
   double nis = innovation(p_pred);
   // The other sign: chosen freely where the data cannot fix it; a restart where they do and
   // only it explains the data (which it can only do where this sign's innovation is alarming).
@@ -360,8 +382,8 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   }
   // An opening persists, halving each step, unless the innovation asks for more: a motion
   // that left the model once (the start of a spin-up or kick) is still leaving it next step.
-  // But only as far as the vehicle's sustained snap needs: the 2^27 that takes up a spin-up's
-  // first step, kept, would leave its ramp unfiltered for 27 steps.
+  // But only as far as the vehicle's sustained crackle needs: the 2^42 that takes up a
+  // spin-up's first step, kept, would leave its ramp unfiltered for 42 steps.
   Vec3 opening = (0.5 * opening_).cwiseMin(persist_cap_).cwiseMax(1.0);
   if (opening.maxCoeff() > 1.0) {
     p_pred = fpf + opened(q, opening);
@@ -390,7 +412,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     };
     // NIS of the (w_a, alpha_a) of the axes in `axes` alone (+inf where their block of S is
     // not positive definite).
-    const auto subset_nis = [&](const Mat10& p_pred_k, const bool (&axes)[3]) noexcept {
+    const auto subset_nis = [&](const StateMat& p_pred_k, const bool (&axes)[3]) noexcept {
       int idx[6], n = 0;
       for (int a = 0; a < 3; ++a)
         if (axes[a]) idx[n++] = a;
@@ -452,7 +474,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   if (!std::isfinite(nis)) return restart();  // S not positive definite
 
   // W = L^-1 H P (the factor of this innovation); x += W^T v, P -= W^T W.
-  Eigen::Matrix<double, 6, 10> w = p_pred.middleRows<6>(kW);
+  Eigen::Matrix<double, 6, kFilterStates> w = p_pred.middleRows<6>(kW);
   forward_substitute(llt.matrixLLT(), w);
   x_ = x_pred + w.transpose() * v;
   p_ = p_pred;

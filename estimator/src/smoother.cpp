@@ -17,15 +17,15 @@ namespace gyroless {
 
 namespace {
 
-using Vec10 = RateFilter::Vec10;
-using Mat10 = RateFilter::Mat10;
+using StateVec = RateFilter::StateVec;
+using StateMat = RateFilter::StateMat;
 
 /// C = P F^T (P-)^-1 from the scaled system D P- D (D^-1 C^T) = D F P, D = diag(P-)^-1/2.
-Mat10 smoother_gain(const Mat10& p, const Mat10& f, const Mat10& p_pred) {
-  const Vec10 d = p_pred.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
-  const Mat10 scaled = d.asDiagonal() * p_pred * d.asDiagonal();
-  const Eigen::LDLT<Mat10> ldlt(scaled);
-  const Mat10 ct = d.asDiagonal() * ldlt.solve(d.asDiagonal() * (f * p));
+StateMat smoother_gain(const StateMat& p, const StateMat& f, const StateMat& p_pred) {
+  const StateVec d = p_pred.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+  const StateMat scaled = d.asDiagonal() * p_pred * d.asDiagonal();
+  const Eigen::LDLT<StateMat> ldlt(scaled);
+  const StateMat ct = d.asDiagonal() * ldlt.solve(d.asDiagonal() * (f * p));
   return ct.transpose();
 }
 
@@ -45,8 +45,8 @@ void RtsSmoother::add(const Estimate& measurement) {
 
 std::vector<FilteredEstimate> RtsSmoother::smooth() const {
   const std::size_t n = steps_.size();
-  std::vector<Vec10> xs(n);
-  std::vector<Mat10> ps(n);
+  std::vector<StateVec> xs(n);
+  std::vector<StateMat> ps(n);
   for (std::size_t i = n; i-- > 0;) {
     const RateFilter::Step& k = steps_[i];
     if (i + 1 == n || steps_[i + 1].reset) {
@@ -55,10 +55,10 @@ std::vector<FilteredEstimate> RtsSmoother::smooth() const {
       continue;
     }
     const RateFilter::Step& next = steps_[i + 1];
-    const Mat10 f = RateFilter::transition(next.dt);
-    const Vec10 x_pred = f * k.x;
-    const Mat10 p_pred = f * k.p * f.transpose() + RateFilter::process_noise(next.dt, next.q);
-    const Mat10 c = smoother_gain(k.p, f, p_pred);
+    const StateMat f = RateFilter::transition(next.dt);
+    const StateVec x_pred = f * k.x;
+    const StateMat p_pred = f * k.p * f.transpose() + RateFilter::process_noise(next.dt, next.q);
+    const StateMat c = smoother_gain(k.p, f, p_pred);
     xs[i] = k.x + c * (xs[i + 1] - x_pred);
     ps[i] = k.p + c * (ps[i + 1] - p_pred) * c.transpose();
     ps[i] = 0.5 * (ps[i] + ps[i].transpose());

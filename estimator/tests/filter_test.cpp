@@ -177,9 +177,9 @@ struct SingleStepNis {
 };
 SingleStepNis single_step_nis(const RateFilter::Step& last, const Estimate& m) {
   const double dt = m.t - last.t;
-  const RateFilter::Mat10 f = RateFilter::transition(dt);
-  const RateFilter::Vec10 x = f * last.x;
-  const RateFilter::Mat10 p = f * last.p * f.transpose() + RateFilter::process_noise(dt, last.q);
+  const RateFilter::StateMat f = RateFilter::transition(dt);
+  const RateFilter::StateVec x = f * last.x;
+  const RateFilter::StateMat p = f * last.p * f.transpose() + RateFilter::process_noise(dt, last.q);
   Vec6 nu;
   nu << m.w - x.segment<3>(1), m.alpha - x.segment<3>(4);
   const Mat6 s = p.block<6, 6>(1, 1) + m.cov;
@@ -241,8 +241,8 @@ TEST(Filter, FollowsASpinUpAndAKickWithoutLag) {
 
 TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
   // The spin-up (p) and the kick (q) on 12 flights of other seeds, 1 and 2 clusters. On the
-  // event's own axis the filter can at best match per-sample ML on alpha (it changes by ~130
-  // of its sigmas per sample, which no jerk-random-walk model predicts): the limits
+  // event's own axis alpha changes by ~130 of its sigmas per sample, and after each of the
+  // event's jerk steps the filter must learn the new jerk and snap again: the limits
   // (1.0x spin-up, 1.5x kick) must hold on the mean over the seeds; the kick's on every seed,
   // and no seed's spin-up may be far over it. The other axes must keep filtering (opening is
   // per axis): their mean ratio on alpha stays well below 1, near the steady state's ~0.5.
@@ -282,9 +282,9 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
 }
 
 TEST(Filter, TheRampAfterAJumpIsFilteredAgain) {
-  // A spin-up at constant p-dot: a jump of 6 400 rad/s^2 in one sample (opened by ~2^27), then
+  // A spin-up at constant p-dot: a jump of 6 400 rad/s^2 in one sample (opened by ~2^49), then
   // a ramp the model predicts exactly. The opening must not persist at the jump's size
-  // (halving, it would take 27 samples, longer than the ramp): inside the ramp, from 3 ms
+  // (halving, it would take 49 samples, longer than the ramp): inside the ramp, from 3 ms
   // after its start to 2 ms before its end, the filter is back below per-sample ML on p
   // (about 0.45x, as in steady flight; with the jump's opening kept, 0.96-0.98x) and on p-dot.
   Flight flight;
@@ -514,28 +514,41 @@ TEST(Filter, StructuredUpdateIsTheTextbookKalmanUpdate) {
   RateFilter filter(defaults(FilterMode::kForward));
   int compared = 0, opened = 0;
   for (const Estimate& e : run.per_sample) {
-    const RateFilter::Vec10 x0 = filter.state();
-    const RateFilter::Mat10 p0 = filter.covariance();
+    const RateFilter::StateVec x0 = filter.state();
+    const RateFilter::StateMat p0 = filter.covariance();
     const bool was_started = filter.initialised();
     const FilteredEstimate out = filter.update(e);
     if (!was_started || !filter.last_fused() || filter.last_step().reset) continue;
     const RateFilter::Step& step = filter.last_step();
-    const RateFilter::Mat10 f = RateFilter::transition(step.dt);
-    const RateFilter::Vec10 xp = f * x0;
-    const RateFilter::Mat10 pp = f * p0 * f.transpose() + RateFilter::process_noise(step.dt, step.q);
-    Eigen::Matrix<double, 6, 10> h = Eigen::Matrix<double, 6, 10>::Zero();
+    // In long double, so that what is compared is the filter's rounding, not the reference's
+    // (the 13 states span 40 orders of magnitude in P once an event opened the snap).
+    using MatL = Eigen::Matrix<long double, kFilterStates, kFilterStates>;
+    using VecL = Eigen::Matrix<long double, kFilterStates, 1>;
+    using Mat6L = Eigen::Matrix<long double, 6, 6>;
+    using Vec6L = Eigen::Matrix<long double, 6, 1>;
+    const MatL f = RateFilter::transition(step.dt).cast<long double>();
+    const VecL xp = f * x0.cast<long double>();
+    const MatL pp = f * p0.cast<long double>() * f.transpose() +
+                    RateFilter::process_noise(step.dt, step.q).cast<long double>();
+    Eigen::Matrix<long double, 6, kFilterStates> h = Eigen::Matrix<long double, 6, kFilterStates>::Zero();
     h.middleCols<6>(1).setIdentity();
-    Vec6 z;
-    z << e.w, e.alpha;
-    const Mat6 s = h * pp * h.transpose() + e.cov;
-    const Eigen::Matrix<double, 10, 6> k = pp * h.transpose() * s.inverse();
-    const RateFilter::Vec10 x = xp + k * (z - h * xp);
-    const RateFilter::Mat10 ikh = RateFilter::Mat10::Identity() - k * h;
-    const RateFilter::Mat10 p = ikh * pp * ikh.transpose() + k * e.cov * k.transpose();
-    for (int i = 0; i < 10; ++i) {
-      EXPECT_NEAR(filter.state()[i], x[i], 1e-9 * std::sqrt(p(i, i))) << "t " << e.t << " x" << i;
-      for (int j = 0; j < 10; ++j)
-        EXPECT_NEAR(filter.covariance()(i, j), p(i, j), 1e-9 * std::sqrt(p(i, i) * p(j, j)))
+    Vec6L z;
+    z << e.w.cast<long double>(), e.alpha.cast<long double>();
+    const Mat6L r = e.cov.cast<long double>();
+    const Mat6L s = h * pp * h.transpose() + r;
+    const Eigen::Matrix<long double, kFilterStates, 6> k = pp * h.transpose() * s.inverse();
+    const VecL x = xp + k * (z - h * xp);
+    const MatL ikh = MatL::Identity() - k * h;
+    const MatL p = ikh * pp * ikh.transpose() + k * r * k.transpose();
+    for (int i = 0; i < kFilterStates; ++i) {
+      const double si = std::sqrt(static_cast<double>(p(i, i)));
+      EXPECT_NEAR(filter.state()[i], static_cast<double>(x[i]), 1e-9 * si) << "t " << e.t << " x" << i;
+      // P = P- - W^T W rounds at a few ulps of P-, which after an opening is many orders
+      // above P: that cancellation is the covariance form's, allowed at 1e-14 of P-.
+      for (int j = 0; j < kFilterStates; ++j)
+        EXPECT_NEAR(filter.covariance()(i, j), static_cast<double>(p(i, j)),
+                    1e-9 * si * std::sqrt(static_cast<double>(p(j, j))) +
+                        1e-14 * std::sqrt(static_cast<double>(pp(i, i) * pp(j, j))))
             << "t " << e.t << " P" << i << "," << j;
     }
     ++compared;
@@ -545,24 +558,24 @@ TEST(Filter, StructuredUpdateIsTheTextbookKalmanUpdate) {
   EXPECT_GT(opened, 0);  // the opened arithmetic was compared too
 }
 
-TEST(Filter, ProcessNoiseIsTheIntegratedWhiteSnap) {
-  // Q(dt) = integral over [0, dt] of F(s) G q G^T F(s)^T ds, G the snap input on the jerks:
+TEST(Filter, ProcessNoiseIsTheIntegratedWhiteCrackle) {
+  // Q(dt) = integral over [0, dt] of F(s) G q G^T F(s)^T ds, G the crackle input on the snaps:
   // the closed form against a Simpson quadrature.
   const double dt = 0.003, q = 2.5e9;
-  const RateFilter::Mat10 closed = RateFilter::process_noise(dt, q);
-  RateFilter::Mat10 num = RateFilter::Mat10::Zero();
-  Eigen::Matrix<double, 10, 3> gin = Eigen::Matrix<double, 10, 3>::Zero();
+  const RateFilter::StateMat closed = RateFilter::process_noise(dt, q);
+  RateFilter::StateMat num = RateFilter::StateMat::Zero();
+  Eigen::Matrix<double, kFilterStates, 3> gin = Eigen::Matrix<double, kFilterStates, 3>::Zero();
   gin.bottomRows<3>().setIdentity();
   const int steps = 200;
   for (int i = 0; i <= steps; ++i) {
     const double s = dt * i / steps;
     const double wgt = (i == 0 || i == steps) ? 1.0 : (i % 2 == 1 ? 4.0 : 2.0);
-    const Eigen::Matrix<double, 10, 3> fg = RateFilter::transition(s) * gin;
+    const Eigen::Matrix<double, kFilterStates, 3> fg = RateFilter::transition(s) * gin;
     num += wgt * q * fg * fg.transpose();
   }
   num *= dt / (3.0 * steps);
-  for (int r = 0; r < 10; ++r)
-    for (int c = 0; c < 10; ++c)
+  for (int r = 0; r < kFilterStates; ++r)
+    for (int c = 0; c < kFilterStates; ++c)
       EXPECT_NEAR(closed(r, c), num(r, c), 1e-7 * std::abs(num(r, c)) + 1e-300) << r << "," << c;
 }
 

@@ -2,11 +2,12 @@
 //
 // Every per-sample estimate (one cluster, or the fusion of several) is optimal for its sample
 // alone; the body's motion is smooth, so a recursive filter over the state
-//   x = (phi, w, alpha, j)   roll angle (rad), rate (rad/s), angular acceleration (rad/s^2),
-//                            angular jerk (rad/s^3), body axes, 10 states,
-// driven by white angular snap (the jerk is a random walk) and fed with each estimate and its
-// covariance as a measurement of (w, alpha), carries the information of many samples into each
-// output. RateFilter is the causal (forward) filter: one output per input, usable live.
+//   x = (phi, w, alpha, j, s)   roll angle (rad), rate (rad/s), angular acceleration
+//                               (rad/s^2), jerk (rad/s^3) and snap (rad/s^4), body axes,
+//                               13 states,
+// driven by white angular crackle (the snap is a random walk) and fed with each estimate and
+// its covariance as a measurement of (w, alpha), carries the information of many samples into
+// each output. RateFilter is the causal (forward) filter: one output per input, usable live.
 // RtsSmoother runs the same filter forward over a whole recording, keeps every step and runs
 // the Rauch-Tung-Striebel backward pass (post-flight analysis, replay only).
 //
@@ -36,17 +37,19 @@ const char* to_string(FilterMode m) noexcept;
 struct FilterOptions {
   FilterMode mode{FilterMode::kOff};
   /// The process noise, from the vehicle: coning of angular-jerk amplitude `jerk_radps3` at up
-  /// to `bandwidth_hz`. The jerk is a random walk of snap spectral density
-  ///   q = jerk^2 * 2 pi bandwidth   (rad^2/s^7),
+  /// to `bandwidth_hz` (w_b = 2 pi bandwidth), whose snap then reaches jerk w_b. The snap is a
+  /// random walk of crackle spectral density
+  ///   q = (jerk w_b)^2 w_b = jerk^2 w_b^3   (rad^2/s^9),
   /// which lets it change by its own amplitude within one period of the fastest mode.
   double jerk_radps3{1e4};
   double bandwidth_hz{10.0};
-  /// The largest angular snap the vehicle sustains over many samples (the ramp of a spin-up or
-  /// a kick; a smoothstep change of dw over T has 12 dw / T^3): an opening of the process noise
-  /// persists from step to step at most as far as covers it, s^2 dt / q. A larger opening (the
-  /// jerk step that starts a spin-up) is taken in its one step. The design vehicle's spin-up,
-  /// 30 -> 94 rad/s in 10 ms, has 7.7e8.
-  double sustained_snap_radps4{1e9};
+  /// The largest angular crackle (rate of change of the snap) the vehicle sustains over many
+  /// samples, the ramp of a spin-up or a kick: an opening of the process noise persists from
+  /// step to step at most as far as covers it, c^2 dt / q. A larger opening (the jerk step
+  /// that starts a spin-up) is taken in its one step. The design vehicle's spin-up, 30 -> 94
+  /// rad/s in 10 ms, has pi^4 dw / (2 T^4) = 3.1e11 if it is a raised cosine (a smoothstep
+  /// has none: its snap is constant between the two jumps).
+  double sustained_crackle_radps5{3e11};
   /// Innovation consistency: an innovation whose squared Mahalanobis distance exceeds the
   /// chi^2 point of this probability (6 degrees of freedom; 2 for one axis's own (w_a,
   /// alpha_a), alone or as its fading mean over the last few steps) says the motion left the
@@ -68,11 +71,17 @@ struct FilteredEstimate {
                             // an axis (1: none)
 };
 
+/// The highest derivative of the rate in the filter's state, as a derivative order of the
+/// attitude (w 1, alpha 2, jerk 3, snap 4): the state is the roll angle and, per body axis,
+/// every order from the rate up to this one.
+inline constexpr int kFilterTopOrder = 4;
+inline constexpr int kFilterStates = 1 + 3 * kFilterTopOrder;
+
 /// The causal filter.
 class RateFilter {
  public:
-  using Vec10 = Eigen::Matrix<double, 10, 1>;
-  using Mat10 = Eigen::Matrix<double, 10, 10>;
+  using StateVec = Eigen::Matrix<double, kFilterStates, 1>;
+  using StateMat = Eigen::Matrix<double, kFilterStates, kFilterStates>;
 
   explicit RateFilter(const FilterOptions& options) noexcept;
 
@@ -89,8 +98,8 @@ class RateFilter {
   bool initialised() const noexcept { return initialised_; }
   const FilterOptions& options() const noexcept { return options_; }
   /// The state after the last update and its covariance.
-  const Vec10& state() const noexcept { return x_; }
-  const Mat10& covariance() const noexcept { return p_; }
+  const StateVec& state() const noexcept { return x_; }
+  const StateMat& covariance() const noexcept { return p_; }
 
   /// What one fused step was, for the smoother: the updated state and covariance, and the
   /// transition that led to it (over dt, with snap density q per body axis, opened on the
@@ -100,8 +109,8 @@ class RateFilter {
     bool reset{false};  // the filter (re)started here: no transition from the previous step
     double dt{0.0};
     Vec3 q{Vec3::Zero()};
-    Vec10 x{Vec10::Zero()};
-    Mat10 p{Mat10::Zero()};
+    StateVec x{StateVec::Zero()};
+    StateMat p{StateMat::Zero()};
   };
   /// The last fused step (valid after an update() that fused).
   const Step& last_step() const noexcept { return step_; }
@@ -109,9 +118,9 @@ class RateFilter {
 
   /// The transition over dt and its process noise (white snap of density q, or q[a] on body
   /// axis a), exposed for the tests and the docs' derivation.
-  static Mat10 transition(double dt) noexcept;
-  static Mat10 process_noise(double dt, double q) noexcept;
-  static Mat10 process_noise(double dt, const Vec3& q) noexcept;
+  static StateMat transition(double dt) noexcept;
+  static StateMat process_noise(double dt, double q) noexcept;
+  static StateMat process_noise(double dt, const Vec3& q) noexcept;
 
  private:
   void start(const Estimate& m, bool keep_roll) noexcept;
@@ -123,8 +132,8 @@ class RateFilter {
   double axis_nis_limit_{0.0}; // chi^2_2 point of innovation_false_alarm (one axis)
   bool initialised_{false};
   double t_{0.0};
-  Vec10 x_{Vec10::Zero()};
-  Mat10 p_{Mat10::Zero()};
+  StateVec x_{StateVec::Zero()};
+  StateMat p_{StateMat::Zero()};
   Step step_;
   bool fused_{false};
   Vec3 opening_{Vec3::Ones()}; // the last step's opening of the process noise, per axis
@@ -132,7 +141,7 @@ class RateFilter {
   /// zero-mean while the model holds, drifting when the filter starts to lag.
   Eigen::Matrix<double, 2, 3> drift_{Eigen::Matrix<double, 2, 3>::Zero()};
   double q_dt_{-1.0};          // the step q_step_ = process_noise(q_dt_, q_) is for
-  Mat10 q_step_{Mat10::Zero()};
+  StateMat q_step_{StateMat::Zero()};
   double persist_cap_{1.0};    // the largest opening that persists over q_dt_ (a power of 2)
 };
 
