@@ -11,11 +11,12 @@
 // covariance of the T-fold integrated white noise.
 // Measurement: z = (w, alpha) of the estimate, R its covariance, H selects entries 1-6.
 // The arithmetic uses the structure (the hot path of a live daemon, emulated slowly in a
-// guest): F P F^T as column then row operations of the chain (about 600 multiplications, not
+// guest): F P F^T as column then row operations of the chain (about 450 multiplications, not
 // 4 400), and the update from one Cholesky factor L of S = H P H^T + R: with W = L^-1 H P and
 // v = L^-1 nu,  NIS = v^T v,  x += W^T v,  P -= W^T W,  the optimal-gain update
-// P - K S K^T (K = P H^T S^-1), symmetric by construction. The Joseph form equals it for the
-// optimal gain; the test Filter.StructuredUpdateIsTheTextbookKalmanUpdate holds it to that.
+// P - K S K^T (K = P H^T S^-1); both covariances on their lower triangle, mirrored. The
+// Joseph form equals it for the optimal gain; the test
+// Filter.StructuredUpdateIsTheTextbookKalmanUpdate holds it to that.
 // Innovation consistency: NIS = nu^T S^-1 nu (chi^2, 6 dof on a correct model), and each
 // axis's own NIS of (w_a, alpha_a) (chi^2, 2 dof), every step: an event on one axis is diluted
 // in the 6-dof NIS. And each axis's drift: the fading mean m_a <- l m_a + (1 - l) v_a of its
@@ -109,7 +110,7 @@ template <int Cols>
 void forward_substitute(const Mat6& l, Eigen::Matrix<double, 6, Cols>& b) noexcept {
   for (int i = 0; i < 6; ++i) {
     for (int k = 0; k < i; ++k) b.row(i) -= l(i, k) * b.row(k);
-    b.row(i) /= l(i, i);
+    b.row(i) *= 1.0 / l(i, i);
   }
 }
 
@@ -140,8 +141,8 @@ StateVec predict_state(const StateVec& x, double dt) noexcept {
 }
 
 /// F P F^T over dt: A = P F^T by columns of the chain (column i of P F^T is the sum over j of
-/// F(i, j) P.col(j), contiguous in Eigen's column-major storage), then F A by rows; the upper
-/// triangle is the lower one's mirror (symmetric by construction).
+/// F(i, j) P.col(j), contiguous in Eigen's column-major storage), then F A by rows on the
+/// lower triangle; the upper triangle is its mirror (symmetric by construction).
 StateMat predict_covariance(const StateMat& p, double dt) noexcept {
   const auto c = taylor(dt);
   StateMat a = p;
@@ -150,12 +151,16 @@ StateMat predict_covariance(const StateMat& p, double dt) noexcept {
     for (int l = 1; l < kTop; ++l)
       for (int m = 1; l + m <= kTop; ++m)
         a.col(at_order(l, i)) += c[static_cast<std::size_t>(m)] * p.col(at_order(l + m, i));
+  // Rows, on the lower triangle only (columns 0 .. the row's own index): a chain term adds
+  // a row of a higher index, whose entries there are all computed.
   StateMat b = a;
-  for (int l = 1; l <= kTop; ++l) b.row(kPhi) += c[static_cast<std::size_t>(l)] * a.row(at_order(l, 0));
+  for (int l = 1; l <= kTop; ++l) b(kPhi, kPhi) += c[static_cast<std::size_t>(l)] * a(at_order(l, 0), kPhi);
   for (int i = 0; i < 3; ++i)
-    for (int l = 1; l < kTop; ++l)
+    for (int l = 1; l < kTop; ++l) {
+      const int to = at_order(l, i);
       for (int m = 1; l + m <= kTop; ++m)
-        b.row(at_order(l, i)) += c[static_cast<std::size_t>(m)] * a.row(at_order(l + m, i));
+        b.row(to).head(to + 1) += c[static_cast<std::size_t>(m)] * a.row(at_order(l + m, i)).head(to + 1);
+    }
   b.triangularView<Eigen::StrictlyUpper>() = b.transpose();
   return b;
 }
@@ -316,7 +321,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   const bool ambiguous = (m.flags & kFlagSignAmbiguous) != 0;
   if (!initialised_) {
     start(m, false);
-    step_ = Step{m.t, true, 0.0, Vec3::Constant(q_), x_, p_};
+    step_ = StepInfo{m.t, true, 0.0, Vec3::Constant(q_)};
     fused_ = true;
     return output(m, kFlagFilterReset, 1.0);
   }
@@ -344,7 +349,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     signed_m.w = z.head<3>();
     signed_m.cov = r;
     start(signed_m, true);
-    step_ = Step{m.t, true, dt, Vec3::Constant(q_), x_, p_};
+    step_ = StepInfo{m.t, true, dt, Vec3::Constant(q_)};
     fused_ = true;
     return output(m, kFlagFilterReset, 1.0);
   };
@@ -477,10 +482,12 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   Eigen::Matrix<double, 6, kFilterStates> w = p_pred.middleRows<6>(kW);
   forward_substitute(llt.matrixLLT(), w);
   x_ = x_pred + w.transpose() * v;
-  p_ = p_pred;
-  p_.noalias() -= w.transpose().lazyProduct(w);
+  // P = P- - W^T W on the lower triangle (W's columns are contiguous), mirrored.
+  for (int j = 0; j < kFilterStates; ++j)
+    for (int i = j; i < kFilterStates; ++i) p_(i, j) = p_pred(i, j) - w.col(i).dot(w.col(j));
+  p_.triangularView<Eigen::StrictlyUpper>() = p_.transpose();
   t_ = m.t;
-  step_ = Step{m.t, false, dt, opening * q_, x_, p_};
+  step_ = StepInfo{m.t, false, dt, opening * q_};
   opening_ = opening;
   fused_ = true;
   return output(m, 0u, opening.maxCoeff());

@@ -112,8 +112,9 @@ class RateFilter {
     StateVec x{StateVec::Zero()};
     StateMat p{StateMat::Zero()};
   };
-  /// The last fused step (valid after an update() that fused).
-  const Step& last_step() const noexcept { return step_; }
+  /// The last fused step (valid after an update() that fused): its x and p are the state
+  /// and covariance, copied here only for whoever asks (the smoother), not on every update.
+  Step last_step() const noexcept { return Step{step_.t, step_.reset, step_.dt, step_.q, x_, p_}; }
   bool last_fused() const noexcept { return fused_; }
 
   /// The transition over dt and its process noise (white snap of density q, or q[a] on body
@@ -134,7 +135,13 @@ class RateFilter {
   double t_{0.0};
   StateVec x_{StateVec::Zero()};
   StateMat p_{StateMat::Zero()};
-  Step step_;
+  struct StepInfo {
+    double t{0.0};
+    bool reset{false};
+    double dt{0.0};
+    Vec3 q{Vec3::Zero()};
+  };
+  StepInfo step_;              // the last fused step's t, reset, dt and q (its x, p: x_, p_)
   bool fused_{false};
   Vec3 opening_{Vec3::Ones()}; // the last step's opening of the process noise, per axis
   /// Per body axis (columns), the fading mean of its whitened (w_a, alpha_a) innovation:
