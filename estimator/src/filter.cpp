@@ -11,7 +11,7 @@
 // covariance of the T-fold integrated white noise.
 // Measurement: z = (w, alpha) of the estimate, R its covariance, H selects entries 1-6.
 // The arithmetic uses the structure (the hot path of a live daemon, emulated slowly in a
-// guest): F P F^T as column then row operations of the chain (about 450 multiplications, not
+// guest): F P F^T as column then row operations of the chain (about 400 multiplications, not
 // 4 400), and the update from one Cholesky factor L of S = H P H^T + R: with W = L^-1 H P and
 // v = L^-1 nu,  NIS = v^T v,  x += W^T v,  P -= W^T W,  the optimal-gain update
 // P - K S K^T (K = P H^T S^-1); both covariances on their lower triangle, mirrored. The
