@@ -245,7 +245,7 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
   // event's jerk steps the filter must learn the new jerk and snap again: the limits
   // (1.0x spin-up, 1.5x kick) must hold on the mean over the seeds; the kick's on every seed,
   // and no seed's spin-up may be far over it. The other axes must keep filtering (opening is
-  // per axis): their mean ratio on alpha stays well below 1, near the steady state's ~0.5.
+  // per axis): their mean ratio on alpha stays well below 1, near the steady state's 0.34-0.40.
   Flight flight;
   flight.events = true;
   for (const int clusters : {1, 2}) {
