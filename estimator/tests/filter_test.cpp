@@ -243,8 +243,9 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
   // The spin-up (p) and the kick (q) on 12 flights of other seeds, 1 and 2 clusters. On the
   // event's own axis alpha changes by ~130 of its sigmas per sample, and after each of the
   // event's jerk steps the filter must learn the new jerk and snap again: the limits
-  // (1.0x spin-up, 1.5x kick) must hold on the mean over the seeds; the kick's on every seed,
-  // and no seed's spin-up may be far over it. The other axes must keep filtering (opening is
+  // (1.0x spin-up, 1.5x kick) must hold on every one of these seeds (with the jerk-only model
+  // the spin-up's reached 1.04; on 24 other seeds the snap model's reaches 1.01 at worst,
+  // docs/estimators.md section 7). The other axes must keep filtering (opening is
   // per axis): their mean ratio on alpha stays well below 1, near the steady state's 0.34-0.40.
   Flight flight;
   flight.events = true;
@@ -262,7 +263,7 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
         worst[e] = worst[e].cwiseMax(ratio);
       }
     }
-    const struct { const char* name; int axis; double limit, worst; } events[2] = {{"spin-up", 0, 1.0, 1.1},
+    const struct { const char* name; int axis; double limit, worst; } events[2] = {{"spin-up", 0, 1.0, 1.0},
                                                                                {"kick", 1, 1.5, 1.5}};
     for (int e = 0; e < 2; ++e) {
       for (int c = 0; c < 6; ++c) {
