@@ -64,6 +64,16 @@ std::array<double, kTop + 1> taylor(double dt) noexcept {
   for (int m = 1; m <= kTop; ++m) c[static_cast<std::size_t>(m)] = c[static_cast<std::size_t>(m - 1)] * dt / m;
   return c;
 }
+/// Every off-diagonal entry of F(dt), F(to, from) = dt^m / m!: on each axis's chain, order l
+/// gains order l + m; phi gains each order of the x axis. fn(to, from, m), constant bounds, so
+/// the loops unroll where fn is inlined.
+template <typename Fn>
+void for_each_chain_term(Fn&& fn) noexcept {
+  for (int l = 1; l <= kTop; ++l) fn(kPhi, at_order(l, 0), l);
+  for (int a = 0; a < 3; ++a)
+    for (int l = 1; l < kTop; ++l)
+      for (int m = 1; l + m <= kTop; ++m) fn(at_order(l, a), at_order(l + m, a), m);
+}
 /// Largest opening of the process noise, as a power of 2 (2^56 ~ 7e16: from a steady state it
 /// lets alpha jump by 10^6 rad/s^2 in one 0.5 ms step; beyond that the filter restarts from
 /// the estimate).
@@ -133,10 +143,7 @@ double mahalanobis(const Mat6& s, const Vec6& nu) noexcept {
 StateVec predict_state(const StateVec& x, double dt) noexcept {
   const auto c = taylor(dt);
   StateVec out = x;
-  for (int l = 1; l <= kTop; ++l) out[kPhi] += c[static_cast<std::size_t>(l)] * x[at_order(l, 0)];
-  for (int a = 0; a < 3; ++a)
-    for (int l = 1; l < kTop; ++l)
-      for (int m = 1; l + m <= kTop; ++m) out[at_order(l, a)] += c[static_cast<std::size_t>(m)] * x[at_order(l + m, a)];
+  for_each_chain_term([&](int to, int from, int m) { out[to] += c[static_cast<std::size_t>(m)] * x[from]; });
   return out;
 }
 
@@ -146,21 +153,13 @@ StateVec predict_state(const StateVec& x, double dt) noexcept {
 StateMat predict_covariance(const StateMat& p, double dt) noexcept {
   const auto c = taylor(dt);
   StateMat a = p;
-  for (int l = 1; l <= kTop; ++l) a.col(kPhi) += c[static_cast<std::size_t>(l)] * p.col(at_order(l, 0));
-  for (int i = 0; i < 3; ++i)
-    for (int l = 1; l < kTop; ++l)
-      for (int m = 1; l + m <= kTop; ++m)
-        a.col(at_order(l, i)) += c[static_cast<std::size_t>(m)] * p.col(at_order(l + m, i));
+  for_each_chain_term([&](int to, int from, int m) { a.col(to) += c[static_cast<std::size_t>(m)] * p.col(from); });
   // Rows, on the lower triangle only (columns 0 .. the row's own index): a chain term adds
   // a row of a higher index, whose entries there are all computed.
   StateMat b = a;
-  for (int l = 1; l <= kTop; ++l) b(kPhi, kPhi) += c[static_cast<std::size_t>(l)] * a(at_order(l, 0), kPhi);
-  for (int i = 0; i < 3; ++i)
-    for (int l = 1; l < kTop; ++l) {
-      const int to = at_order(l, i);
-      for (int m = 1; l + m <= kTop; ++m)
-        b.row(to).head(to + 1) += c[static_cast<std::size_t>(m)] * a.row(at_order(l + m, i)).head(to + 1);
-    }
+  for_each_chain_term([&](int to, int from, int m) {
+    b.row(to).head(to + 1) += c[static_cast<std::size_t>(m)] * a.row(from).head(to + 1);
+  });
   b.triangularView<Eigen::StrictlyUpper>() = b.transpose();
   return b;
 }
@@ -208,10 +207,7 @@ RateFilter::RateFilter(const FilterOptions& options) noexcept
 StateMat RateFilter::transition(double dt) noexcept {
   const auto c = taylor(dt);
   StateMat f = StateMat::Identity();
-  for (int l = 1; l <= kTop; ++l) f(kPhi, at_order(l, 0)) = c[static_cast<std::size_t>(l)];
-  for (int a = 0; a < 3; ++a)
-    for (int l = 1; l < kTop; ++l)
-      for (int m = 1; l + m <= kTop; ++m) f(at_order(l, a), at_order(l + m, a)) = c[static_cast<std::size_t>(m)];
+  for_each_chain_term([&](int to, int from, int m) { f(to, from) = c[static_cast<std::size_t>(m)]; });
   return f;
 }
 
@@ -270,7 +266,8 @@ void RateFilter::start(const Estimate& m, bool keep_roll) noexcept {
   p_(kPhi, kPhi) = phi_var;
   x_.segment<6>(kW) = measurement_of(m);
   p_.block<6, 6>(kW, kW) = symmetric(m.cov);
-  // The jerk is not measured: its prior is the vehicle's jerk amplitude.
+  // The jerk and snap are not measured: their priors are the vehicle's jerk amplitude J and
+  // J w_b (the snap of coning at the bandwidth).
   double amplitude = options_.jerk_radps3;
   for (int l = 3; l <= kTop; ++l) {
     for (int a = 0; a < 3; ++a) p_(at_order(l, a), at_order(l, a)) = amplitude * amplitude;

@@ -102,7 +102,7 @@ class RateFilter {
   const StateMat& covariance() const noexcept { return p_; }
 
   /// What one fused step was, for the smoother: the updated state and covariance, and the
-  /// transition that led to it (over dt, with snap density q per body axis, opened on the
+  /// transition that led to it (over dt, with crackle density q per body axis, opened on the
   /// axes where the innovation asked for it). The prediction is recomputed from these.
   struct Step {
     double t{0.0};
@@ -117,7 +117,7 @@ class RateFilter {
   Step last_step() const noexcept { return Step{step_.t, step_.reset, step_.dt, step_.q, x_, p_}; }
   bool last_fused() const noexcept { return fused_; }
 
-  /// The transition over dt and its process noise (white snap of density q, or q[a] on body
+  /// The transition over dt and its process noise (white crackle of density q, or q[a] on body
   /// axis a), exposed for the tests and the docs' derivation.
   static StateMat transition(double dt) noexcept;
   static StateMat process_noise(double dt, double q) noexcept;
