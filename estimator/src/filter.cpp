@@ -80,7 +80,7 @@ void for_each_chain_term(Fn&& fn) noexcept {
 constexpr int kMaxOpening = 56;
 /// The opened step's innovation on each opened axis (w_a, alpha_a: 2 degrees of freedom,
 /// expectation 2): a quarter of it, so that an opened filter follows the motion rather than
-/// trailing it. Chosen on the spin-up and kick of estimator/tests/filter_test.cpp over 24
+/// trailing it. Chosen on the spin-up and kick of estimator/tests/coning_flight.hpp over 24
 /// seeds (not the tests' seeds): the expectation itself (2) left the kick axis's alpha at
 /// 1.6x per-sample on the worst seed, a quarter at 1.37-1.50x.
 constexpr double kOpenedAxisNis = 0.5;

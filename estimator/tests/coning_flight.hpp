@@ -1,0 +1,179 @@
+// The coning-rocket flight of the filter's tests (filter_test.cpp, filter_events_test.cpp):
+// an analytic motion (truth exact), per-sample ML of one or more clusters on 50 mg white
+// noise, the forward filter and the smoother over it, and the error statistics the issue's
+// acceptance is stated in.
+#pragma once
+
+#include "gyroless/estimator/estimator.hpp"
+#include "gyroless/estimator/filter.hpp"
+#include "gyroless/estimator/fusion.hpp"
+#include "test_support.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <complex>
+#include <numbers>
+#include <random>
+#include <span>
+#include <vector>
+
+namespace gyroless::test {
+
+inline constexpr double kRate = 2000.0;      // samples per second, at sin(omega t) = 0 of the 1 kHz drive
+inline constexpr double kNoise = 0.49033;    // 50 mg
+
+/// smoothstep S(u) = 3u^2 - 2u^3 on [0, 1] and its derivative in u.
+inline double smooth(double u) { return u <= 0.0 ? 0.0 : (u >= 1.0 ? 1.0 : u * u * (3.0 - 2.0 * u)); }
+inline double smooth_rate(double u) { return u <= 0.0 || u >= 1.0 ? 0.0 : 6.0 * u * (1.0 - u); }
+
+/// A coning rocket: p decays from p0, two damped coning modes in q + i r (by default 5 Hz,
+/// 3 rad/s and -8 Hz, 2 rad/s: the flight), optionally a spin-up (30 -> 94 rad/s in
+/// 10 ms by default) and a kick (6 rad/s on q over 15 ms by default). w and alpha are exact
+/// (alpha = dw/dt analytically).
+struct Flight {
+  struct Mode {
+    double amplitude_radps, frequency_hz, damping_per_s, phase_rad;
+  };
+  double p0{94.0}, tau{4.0};
+  std::array<Mode, 2> modes{{{3.0, 5.0, 2.0, 0.3}, {2.0, -8.0, 3.0, 1.1}}};
+  bool events{false};
+  bool linear_spin_up{false};  // the spin-up at constant p-dot (6 400 rad/s^2), not smoothstep
+  double spin_up_t{0.2}, spin_up_s{0.010};
+  double spin_from{30.0}, spin_to{94.0};  // p before and after the spin-up (rad/s)
+  double kick_t{0.35}, kick_s{0.015};
+  int kick_axis{1};                        // 1: q (pitch), 2: r (yaw)
+  double kick_radps{6.0};
+
+  void at(double t, Vec3& w, Vec3& alpha) const {
+    double p = p0 * std::exp(-t / tau), pd = -p / tau;
+    if (events) {  // spin_from until the spin-up, spin_to after it
+      const double u = (t - spin_up_t) / spin_up_s, dp = spin_to - spin_from;
+      p = spin_from + dp * (linear_spin_up ? std::clamp(u, 0.0, 1.0) : smooth(u));
+      pd = dp * (linear_spin_up ? (u > 0.0 && u < 1.0 ? 1.0 : 0.0) : smooth_rate(u)) / spin_up_s;
+    }
+    const std::complex<double> i(0.0, 1.0);
+    std::complex<double> z = 0.0, zd = 0.0;
+    for (const Mode& m : modes) {
+      const std::complex<double> s(-m.damping_per_s, 2.0 * std::numbers::pi * m.frequency_hz);
+      const std::complex<double> zm = m.amplitude_radps * std::exp(s * t + i * m.phase_rad);
+      z += zm;
+      zd += s * zm;
+    }
+    w = Vec3(p, z.real(), z.imag());
+    alpha = Vec3(pd, zd.real(), zd.imag());
+    if (events) {
+      const double u = (t - kick_t) / kick_s;
+      w[kick_axis] += kick_radps * smooth(u);
+      alpha[kick_axis] += kick_radps * smooth_rate(u) / kick_s;
+    }
+  }
+  double roll(double t) const { return p0 * tau * (1.0 - std::exp(-t / tau)); }  // no events
+};
+
+struct Flown {
+  std::vector<double> t;
+  std::vector<Vec6> truth;
+  std::vector<Estimate> per_sample;  // ML of each sample (fused over the clusters)
+};
+
+/// Per-sample ML of `clusters` independent clusters (same motion, their own f0 and noise),
+/// information-fused, samples k = 0 .. n-1 at kRate.
+inline Flown fly(const Flight& flight, int clusters, std::size_t n, std::uint64_t seed) {
+  const ClusterGeometry g;
+  EstimatorOptions o;
+  o.sensor.noise_mps2 = kNoise;
+  o.sensor.scale_sigma = 0.0;
+  o.sensor.cross_axis_sigma = 0.0;
+  std::mt19937_64 rng(seed);
+  Fuser fuser(static_cast<std::size_t>(clusters), FusionOptions{});
+  std::vector<Estimate> per(static_cast<std::size_t>(clusters));
+  bool rejected[4] = {};
+  Flown run;
+  Vec3 hint = Vec3::Zero();
+  for (std::size_t k = 0; k < n; ++k) {
+    const double t = static_cast<double>(k) / kRate;
+    Vec3 w, alpha;
+    flight.at(t, w, alpha);
+    for (int c = 0; c < clusters; ++c) {
+      ClusterSample s = test::exact_sample(g, t, Vec3(5.0 * c, -9.81, 30.0), w, alpha);
+      test::add_white_noise(s.y, rng, kNoise);
+      per[static_cast<std::size_t>(c)] = estimate_ml(g, s, o, false, k > 0 ? &hint : nullptr);
+    }
+    const Estimate e = clusters == 1 ? per[0]
+                                     : fuser.fuse(per, std::span<bool>(rejected, static_cast<std::size_t>(clusters)), clusters);
+    if (e.usable()) hint = e.w;
+    Vec6 x;
+    x << w, alpha;
+    run.t.push_back(t);
+    run.truth.push_back(x);
+    run.per_sample.push_back(e);
+  }
+  return run;
+}
+
+inline FilterOptions defaults(FilterMode mode) {
+  FilterOptions f;
+  f.mode = mode;
+  return f;
+}
+
+inline std::vector<FilteredEstimate> forward(const std::vector<Estimate>& in, const FilterOptions& f) {
+  RateFilter filter(f);
+  std::vector<FilteredEstimate> out;
+  for (const Estimate& e : in) out.push_back(filter.update(e));
+  return out;
+}
+
+inline std::vector<FilteredEstimate> smoothed(const std::vector<Estimate>& in, const FilterOptions& f) {
+  RtsSmoother s(f);
+  for (const Estimate& e : in) s.add(e);
+  return s.smooth();
+}
+
+inline std::vector<Estimate> estimates_of(const std::vector<FilteredEstimate>& v) {
+  std::vector<Estimate> out;
+  for (const FilteredEstimate& f : v) out.push_back(f.estimate);
+  return out;
+}
+
+/// RMS error per component over samples with t in [from, to).
+inline Vec6 rms(const Flown& run, const std::vector<Estimate>& est, double from, double to) {
+  Vec6 sq = Vec6::Zero();
+  int n = 0;
+  for (std::size_t k = 0; k < run.t.size(); ++k) {
+    if (run.t[k] < from || run.t[k] >= to) continue;
+    Vec6 x;
+    x << est[k].w, est[k].alpha;
+    sq += (x - run.truth[k]).cwiseAbs2();
+    ++n;
+  }
+  return (sq / n).cwiseSqrt();
+}
+
+/// Normalised errors e / sigma over [from, to): their RMS per component and the share within 1.
+inline void expect_honest(const Flown& run, const std::vector<Estimate>& est, double from, double to,
+                   const char* what) {
+  Vec6 z2 = Vec6::Zero();
+  Vec6 within = Vec6::Zero();
+  int n = 0;
+  for (std::size_t k = 0; k < run.t.size(); ++k) {
+    if (run.t[k] < from || run.t[k] >= to) continue;
+    Vec6 x;
+    x << est[k].w, est[k].alpha;
+    const Vec6 z = (x - run.truth[k]).cwiseQuotient(est[k].cov.diagonal().cwiseSqrt());
+    z2 += z.cwiseAbs2();
+    within += (z.cwiseAbs().array() < 1.0).cast<double>().matrix();
+    ++n;
+  }
+  for (int c = 0; c < 6; ++c) {
+    const double spread = std::sqrt(z2[c] / n);
+    EXPECT_GT(spread, 0.5) << what << " component " << c;
+    EXPECT_LT(spread, 1.25) << what << " component " << c;
+    EXPECT_GE(within[c] / n, 0.60) << what << " component " << c;
+  }
+}
+
+}  // namespace gyroless::test
