@@ -107,6 +107,62 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
   }
 }
 
+TEST(Filter, MirroredEventsAreFollowedAsTheOriginals) {
+  // Events the defaults were not chosen on: the kick on r instead of q, the kick of -6 rad/s,
+  // and a spin-down 94 -> 30 rad/s in 10 ms. Nothing in the filter prefers an axis or a sign,
+  // so each must be followed as its original is (EventsOverManySeedsOpenOnlyTheirAxis): the
+  // issue's limits (1.0x spin, 1.5x kick) on every flight and every component, forward and
+  // smoothed, and the quiet axes filtering through the event.
+  struct Variant {
+    const char* name;
+    Flight flight;
+    bool spin;  // the spin event is the one changed (else the kick)
+    int axis;   // the event's axis
+  };
+  std::vector<Variant> variants(3);
+  variants[0] = {"kick on r", Flight{}, false, 2};
+  variants[0].flight.kick_axis = 2;
+  variants[1] = {"kick of -6 rad/s", Flight{}, false, 1};
+  variants[1].flight.kick_radps = -6.0;
+  variants[2] = {"spin-down", Flight{}, true, 0};
+  variants[2].flight.spin_from = 94.0;
+  variants[2].flight.spin_to = 30.0;
+  for (Variant& v : variants) {
+    v.flight.events = true;
+    const Flight& f = v.flight;
+    const double from = v.spin ? f.spin_up_t : f.kick_t;
+    const double to = v.spin ? f.spin_up_t + f.spin_up_s + 0.005 : f.kick_t + f.kick_s + 0.005;
+    const double limit = v.spin ? 1.0 : 1.5;
+    for (const int clusters : {1, 2}) {
+      const int seeds = 8;
+      Vec6 mean = Vec6::Zero(), worst = Vec6::Zero(), worst_smoothed = Vec6::Zero();
+      for (int seed = 0; seed < seeds; ++seed) {
+        const Flown run = fly(f, clusters, 1000, 4000 + static_cast<std::uint64_t>(seed));
+        const Vec6 base = rms(run, run.per_sample, from, to);
+        const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
+        const std::vector<Estimate> smo = estimates_of(smoothed(run.per_sample, defaults(FilterMode::kSmoother)));
+        const Vec6 ratio = rms(run, fwd, from, to).cwiseQuotient(base);
+        mean += ratio / seeds;
+        worst = worst.cwiseMax(ratio);
+        worst_smoothed = worst_smoothed.cwiseMax(rms(run, smo, from, to).cwiseQuotient(base));
+      }
+      for (int c = 0; c < 6; ++c) {
+        EXPECT_LE(worst[c], limit) << v.name << ", " << clusters << " clusters, forward, component " << c;
+        EXPECT_LE(worst_smoothed[c], limit) << v.name << ", " << clusters << " clusters, smoother, component " << c;
+      }
+      for (int a = 0; a < 3; ++a) {
+        if (a == v.axis) continue;
+        EXPECT_LE(mean[3 + a], 0.75) << v.name << ", " << clusters << " clusters: alpha of quiet axis " << a;
+      }
+      std::printf("%s, %d clusters, over %d seeds: forward / per-sample mean %.3f %.3f %.3f | %.3f %.3f %.3f, "
+                  "worst %.3f %.3f %.3f | %.3f %.3f %.3f; smoother worst %.3f %.3f %.3f | %.3f %.3f %.3f\n",
+                  v.name, clusters, seeds, mean[0], mean[1], mean[2], mean[3], mean[4], mean[5], worst[0],
+                  worst[1], worst[2], worst[3], worst[4], worst[5], worst_smoothed[0], worst_smoothed[1],
+                  worst_smoothed[2], worst_smoothed[3], worst_smoothed[4], worst_smoothed[5]);
+    }
+  }
+}
+
 TEST(Filter, TheRampAfterAJumpIsFilteredAgain) {
   // A spin-up at constant p-dot: a jump of 6 400 rad/s^2 in one sample (opened by ~2^49), then
   // a ramp the model predicts exactly. The opening must not persist at the jump's size

@@ -42,6 +42,54 @@ TEST(Filter, ForwardAndSmootherBeatPerSampleOnAConingRocket) {
   }
 }
 
+TEST(Filter, TheGainsHoldOnConingFlightsTheDefaultsWereNotChosenOn) {
+  // The acceptance must hold on flights we did not write: the same limits and honesty as on
+  // the flight, on coning flights that differ from it (the process noise's defaults
+  // were chosen on the flight and its events alone). Other phases; modes at the
+  // design bandwidth (10 Hz) and at 3 / -5 Hz; 4 and 3 rad/s amplitudes (jerk 1.6e4 rad/s^3,
+  // above the default's 1e4); a slower spin decaying 4x faster.
+  struct Variant {
+    const char* name;
+    Flight flight;
+  };
+  std::vector<Variant> variants(5);
+  variants[0].name = "other phases";
+  variants[0].flight.modes[0].phase_rad = 2.0;
+  variants[0].flight.modes[1].phase_rad = -0.7;
+  variants[1].name = "10 and -6 Hz";
+  variants[1].flight.modes[0].frequency_hz = 10.0;
+  variants[1].flight.modes[1].frequency_hz = -6.0;
+  variants[2].name = "3 and -5 Hz, 2 and 1 rad/s";
+  variants[2].flight.modes = {{{2.0, 3.0, 2.0, 0.3}, {1.0, -5.0, 3.0, 1.1}}};
+  variants[3].name = "4 and 3 rad/s";
+  variants[3].flight.modes[0].amplitude_radps = 4.0;
+  variants[3].flight.modes[1].amplitude_radps = 3.0;
+  variants[4].name = "p from 60 rad/s, tau 1 s";
+  variants[4].flight.p0 = 60.0;
+  variants[4].flight.tau = 1.0;
+  std::uint64_t seed = 101;
+  for (const Variant& v : variants) {
+    for (const int clusters : {1, 2}) {
+      const Flown run = fly(v.flight, clusters, 1100, seed++);
+      const Vec6 base = rms(run, run.per_sample, 0.1, 0.5);
+      const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
+      const std::vector<Estimate> smo = estimates_of(smoothed(run.per_sample, defaults(FilterMode::kSmoother)));
+      const Vec6 rf = rms(run, fwd, 0.1, 0.5).cwiseQuotient(base);
+      const Vec6 rs = rms(run, smo, 0.1, 0.5).cwiseQuotient(base);
+      const std::string what = std::string(v.name) + ", " + std::to_string(clusters) + " cluster(s)";
+      for (int c = 0; c < 6; ++c) {
+        EXPECT_LE(rf[c], 0.55) << what << ", forward, component " << c;
+        EXPECT_LE(rs[c], 0.35) << what << ", smoother, component " << c;
+      }
+      std::printf("%s: forward / per-sample %.3f %.3f %.3f | %.3f %.3f %.3f; smoother %.3f %.3f %.3f "
+                  "| %.3f %.3f %.3f\n", what.c_str(), rf[0], rf[1], rf[2], rf[3], rf[4], rf[5], rs[0], rs[1],
+                  rs[2], rs[3], rs[4], rs[5]);
+      expect_honest(run, fwd, 0.1, 0.5, (what + ", forward").c_str());
+      expect_honest(run, smo, 0.1, 0.5, (what + ", smoother").c_str());
+    }
+  }
+}
+
 TEST(Filter, ForwardIsCausal) {
   // Its output for the first N samples is the same, bit for bit, whether later samples exist.
   const Flown run = fly(Flight{}, 1, 600, 5);
