@@ -103,6 +103,17 @@ void log_summary(spdlog::logger& log, const ReplayResult& r) {
   if (r.warming_up > 0) {
     log.info("replay: {} instants while the estimators warmed up got no row", r.warming_up);
   }
+  if (r.counters.filter_fused > 0) {
+    const FilterActivity a = filter_activity(r.counters, PipelineCounters{});
+    log.info("filter: {} estimates fused, {} with the process noise opened ({:.1f} %), {} restarts",
+             a.fused, a.opened, 100.0 * a.opened_share(), a.restarts);
+    if (a.model_unexplained()) {
+      log.warn("filter: the process noise was opened on {:.0f} % of the estimates: the motion model "
+               "does not explain them, and the output follows the per-sample estimates (check the "
+               "clusters' calibration and [sensor] noise; docs/estimators.md, section 7)",
+               100.0 * a.opened_share());
+    }
+  }
   for (const auto& c : r.clusters) {
     log.info("  cluster {}: {} samples, {} invalid estimates, {} rejected by fusion, missing "
              "from {} instants",

@@ -117,6 +117,7 @@ class Live final : public OutputSink, public EngineObserver {
   double ping_period_{0.0};
   double stats_t_{0.0};
   LiveCounters stats_prev_;
+  PipelineCounters filter_prev_;  // the pipeline's counters at the last stats line (its filter's)
   std::int64_t burst_deadline_ns_{0};
   bool stop_{false};
   std::array<socketcan::ReceivedFrame, kBatch> batch_{};

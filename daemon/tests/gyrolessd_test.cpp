@@ -520,6 +520,34 @@ TEST_F(Gyrolessd, TheFilterAddsTheRollColumnsAndKeepsOneRowPerInstant) {
   }
 }
 
+TEST_F(Gyrolessd, TheSummarySaysWhatTheFilterDidAndWarnsWhenItsModelExplainsNothing) {
+  // A constant rate the model predicts: the summary counts the fused estimates, none opened,
+  // and no warning. Samples that hold w fixed while claiming alpha of a few hundred rad/s^2
+  // (what miscalibrated alpha channels look like): opened on nearly every step, a warning.
+  const std::string toml = test::two_cluster_toml("gls") + "\n[filter]\nmode = \"forward\"\n";
+  const Config cfg = write_config(toml);
+  motion_.alpha = Vec3::Zero();
+  write_samples(exact_rows(cfg, 300));
+  Result r = run_replay();
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("filter: 300 estimates fused, 0 with the process noise opened (0.0 %), 1 restarts"),
+            std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("does not explain"), std::string::npos) << r.output;
+
+  motion_.alpha = 100.0 * Motion{}.alpha;
+  write_samples(exact_rows(cfg, 300));
+  r = run_replay();
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("[warning] filter: the process noise was opened on"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("the motion model does not explain them"), std::string::npos) << r.output;
+
+  // Without the filter, no filter line.
+  write_config(test::two_cluster_toml("gls"));
+  r = run_replay();
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(r.output.find("filter: "), std::string::npos) << r.output;
+}
+
 TEST_F(Gyrolessd, LiveModeWithABadConfigExits78WithEveryDiagnostic) {
   std::ofstream(config_) << test::two_cluster_toml("gls")
                          << "\n[daemon]\nsched_fifo_priority = 100\nstats = 1\n";

@@ -9,7 +9,9 @@
 #   decimated  [can] output_every = 4: one averaged output per 4 estimates, still accurate
 #   forward    [filter] mode = "forward" on calibrated sensors (white errors only, where the
 #              filter's sigma holds): every estimate within 3 sigma (95 %), equal to
-#              gyrolessd --replay with the same configuration, no degraded estimate
+#              gyrolessd --replay with the same configuration, no degraded estimate, the
+#              filter's activity logged with the counters and no warning that its model does
+#              not explain the flight
 # Usage: live_flight.sh GYROLESS_HIL GYROLESSD CAPTURE_CHECK WORK_DIR
 source "$(dirname "$0")/live_common.sh"
 
@@ -82,4 +84,8 @@ m=$(grep -o "published [0-9]*" decimated.txt | tail -1 | cut -d" " -f2)
     --min-estimates "$n" --max-degraded 0 --expect-stopping --ref-tol 0.01 ||
   fail "forward filter"
 expect_log forward.txt "rejected 0 \[none\]" "forward: nothing rejected"
+# With the counters, what the filter did; on calibrated sensors its model explains the flight.
+expect_log forward.txt "filter: [0-9]* estimates fused, [0-9]* with the process noise opened" \
+    "forward: the filter's activity logged with the counters"
+if grep -q "does not explain" forward.txt; then cat forward.txt; fail "forward: the filter warned that its model does not explain a calibrated flight"; fi
 echo "ok: live flight on vcan0 (normal, mixed, decimated, forward)"

@@ -193,6 +193,14 @@ const Estimate* Pipeline::complete() noexcept {
     // The filter fuses the usable estimates and passes the others through unchanged; its
     // rate is the next instant's hint, so the sign of an ambiguous sample follows it.
     const FilteredEstimate f = filter_->update(fused_);
+    if (filter_->last_fused()) {
+      ++counters_.filter_fused;
+      if (f.estimate.flags & kFlagFilterReset) {
+        ++counters_.filter_restarts;
+      } else if (f.inflation > 1.0) {
+        ++counters_.filter_opened;
+      }
+    }
     fused_ = f.estimate;
     roll_ = RollAngle{f.roll_rad, f.roll_sigma_rad};
   }
@@ -214,6 +222,14 @@ const Estimate* Pipeline::complete() noexcept {
   pending_ = false;
   have_last_ = true;
   return &fused_;
+}
+
+FilterActivity filter_activity(const PipelineCounters& now, const PipelineCounters& before) noexcept {
+  const bool restarted = now.filter_fused < before.filter_fused;
+  const auto since = [&](std::uint64_t n, std::uint64_t b) { return restarted ? n : n - b; };
+  return FilterActivity{since(now.filter_fused, before.filter_fused),
+                        since(now.filter_opened, before.filter_opened),
+                        since(now.filter_restarts, before.filter_restarts)};
 }
 
 void Pipeline::reset() noexcept {

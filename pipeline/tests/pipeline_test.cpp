@@ -279,6 +279,51 @@ TEST(Pipeline, TheForwardFilterIsCausalAndOffChangesNothing) {
   EXPECT_NEAR(r30.back(), m.w.x() * t_end, 0.5 * std::abs(m.alpha.x()) * t_end * t_end);
 }
 
+TEST(Pipeline, CountsWhatTheFilterDidAndFindsAMotionItsModelDoesNotExplain) {
+  // A constant rate (alpha = 0, which the model predicts exactly): the filter fuses every
+  // estimate after its start and opens on none. Samples that hold w fixed while claiming an
+  // alpha of a few hundred rad/s^2 (no motion does that: w would move by 0.2 rad/s per sample)
+  // leave the model on most steps, and filter_activity says so.
+  Config cfg = config_for("gls");
+  cfg.filter.mode = FilterMode::kForward;
+  const auto run = [&](const Motion& m, int n) {
+    Pipeline p(cfg);
+    for (int k = 0; k < n; ++k)
+      for (const auto& c : cfg.clusters) p.push(c.id, sample_time(k), exact_sample(c, sample_time(k), m));
+    p.flush();
+    return p.counters();
+  };
+  Motion steady;
+  steady.alpha = Vec3::Zero();
+  const PipelineCounters good = run(steady, 400);
+  EXPECT_EQ(good.filter_fused, 400u);
+  EXPECT_EQ(good.filter_restarts, 1u);  // its start
+  EXPECT_EQ(good.filter_opened, 0u);
+  EXPECT_FALSE(filter_activity(good, PipelineCounters{}).model_unexplained());
+
+  Motion inconsistent;
+  inconsistent.alpha *= 100.0;  // 300-520 rad/s^2, and w does not move
+  const PipelineCounters bad = run(inconsistent, 400);
+  EXPECT_EQ(bad.filter_fused, 400u);
+  const FilterActivity a = filter_activity(bad, PipelineCounters{});
+  std::printf("inconsistent samples: %llu of %llu fused estimates opened, %llu restarts\n",
+              static_cast<unsigned long long>(a.opened), static_cast<unsigned long long>(a.fused),
+              static_cast<unsigned long long>(a.restarts));
+  EXPECT_TRUE(a.model_unexplained());
+  // Between two readings: only what happened since the first (and all of it after a reload,
+  // where the counters start again).
+  PipelineCounters half = bad;
+  half.filter_fused = 200;
+  half.filter_opened = a.opened / 2;
+  half.filter_restarts = 1;
+  const FilterActivity since = filter_activity(bad, half);
+  EXPECT_EQ(since.fused, 200u);
+  EXPECT_EQ(since.opened, a.opened - a.opened / 2);
+  EXPECT_EQ(filter_activity(half, bad).fused, half.filter_fused);  // fewer: started again
+  // Too few estimates to judge.
+  EXPECT_FALSE((FilterActivity{FilterActivity::kMinFused - 1, FilterActivity::kMinFused - 1, 0}).model_unexplained());
+}
+
 TEST(Pipeline, PushWithAMeasuredPhaseUsesItInsteadOfTheConfiguredOne) {
   // The sensors' drive runs 0.7 rad ahead of what the configuration says; the frame's phase
   // tells the truth. ML works at any phase.

@@ -76,11 +76,35 @@ struct PipelineCounters {
   std::uint64_t outputs_good{0};      // ... by quality
   std::uint64_t outputs_degraded{0};
   std::uint64_t outputs_invalid{0};
+  // The forward filter ([filter] mode = "forward"; zero without it).
+  std::uint64_t filter_fused{0};     // estimates it fused
+  std::uint64_t filter_opened{0};    // ... with the process noise opened (the motion left the model)
+  std::uint64_t filter_restarts{0};  // (re)starts: the first, after a long gap, a wrong sign
 
   std::uint64_t dropped() const noexcept {
     return unknown_cluster + time_not_finite + time_backwards + duplicates;
   }
 };
+
+/// What the forward filter did between two readings of the counters (a stats period, a whole
+/// replay). On a motion the model explains, its process noise opens on a few steps per event
+/// (and on ~10^-3 of the others, false alarms); opened on more than half of them, the model
+/// does not explain the estimates (uncalibrated sensors, a [sensor] noise below the real one,
+/// a failing sensor), and the output is then the per-sample estimates' rather than a filtered
+/// one (docs/estimators.md, section 7).
+struct FilterActivity {
+  std::uint64_t fused{0}, opened{0}, restarts{0};
+
+  /// At least this many fused estimates before the share is judged.
+  static constexpr std::uint64_t kMinFused = 100;
+  double opened_share() const noexcept {
+    return fused > 0 ? static_cast<double>(opened) / static_cast<double>(fused) : 0.0;
+  }
+  bool model_unexplained() const noexcept { return fused >= kMinFused && 2 * opened > fused; }
+};
+/// The activity from `before` to `now` (all of `now` where the counters started again: a
+/// reload builds a new pipeline).
+FilterActivity filter_activity(const PipelineCounters& now, const PipelineCounters& before) noexcept;
 
 class Pipeline {
  public:
