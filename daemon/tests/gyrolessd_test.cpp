@@ -523,7 +523,8 @@ TEST_F(Gyrolessd, TheFilterAddsTheRollColumnsAndKeepsOneRowPerInstant) {
 TEST_F(Gyrolessd, TheSummarySaysWhatTheFilterDidAndWarnsWhenItsModelExplainsNothing) {
   // A constant rate the model predicts: the summary counts the fused estimates, none opened,
   // and no warning. Samples that hold w fixed while claiming alpha of a few hundred rad/s^2
-  // (what miscalibrated alpha channels look like): opened on nearly every step, a warning.
+  // (what miscalibrated alpha channels look like): opened on nearly every step, a warning,
+  // with the forward filter and with the smoother (whose forward pass it is).
   const std::string toml = test::two_cluster_toml("gls") + "\n[filter]\nmode = \"forward\"\n";
   const Config cfg = write_config(toml);
   motion_.alpha = Vec3::Zero();
@@ -540,6 +541,18 @@ TEST_F(Gyrolessd, TheSummarySaysWhatTheFilterDidAndWarnsWhenItsModelExplainsNoth
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("[warning] filter: the process noise was opened on"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("the motion model does not explain them"), std::string::npos) << r.output;
+  // The smoother's forward pass is the same filter: the same counts and the same warning.
+  write_config(test::two_cluster_toml("gls") + "\n[filter]\nmode = \"smoother\"\n");
+  const Result smoothed = run_replay();
+  ASSERT_EQ(smoothed.code, 0) << smoothed.output;
+  const auto filter_line = [](const std::string& out) {
+    const std::size_t at = out.find("filter: 300 estimates fused");
+    return at == std::string::npos ? std::string() : out.substr(at, out.find('\n', at) - at);
+  };
+  EXPECT_FALSE(filter_line(r.output).empty()) << r.output;
+  EXPECT_EQ(filter_line(smoothed.output), filter_line(r.output)) << smoothed.output;
+  EXPECT_NE(smoothed.output.find("[warning] filter: the process noise was opened on"), std::string::npos)
+      << smoothed.output;
 
   // Without the filter, no filter line.
   write_config(test::two_cluster_toml("gls"));

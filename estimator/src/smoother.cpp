@@ -33,7 +33,7 @@ StateMat smoother_gain(const StateMat& p, const StateMat& f, const StateMat& p_p
 
 RtsSmoother::RtsSmoother(const FilterOptions& options) : filter_(options) {}
 
-void RtsSmoother::add(const Estimate& measurement) {
+const FilteredEstimate& RtsSmoother::add(const Estimate& measurement) {
   outputs_.push_back(filter_.update(measurement));
   if (filter_.last_fused()) {
     step_of_.push_back(static_cast<std::int64_t>(steps_.size()));
@@ -41,6 +41,7 @@ void RtsSmoother::add(const Estimate& measurement) {
   } else {
     step_of_.push_back(-1);
   }
+  return outputs_.back();
 }
 
 std::vector<FilteredEstimate> RtsSmoother::smooth() const {

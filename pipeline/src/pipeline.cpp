@@ -193,14 +193,7 @@ const Estimate* Pipeline::complete() noexcept {
     // The filter fuses the usable estimates and passes the others through unchanged; its
     // rate is the next instant's hint, so the sign of an ambiguous sample follows it.
     const FilteredEstimate f = filter_->update(fused_);
-    if (filter_->last_fused()) {
-      ++counters_.filter_fused;
-      if (f.estimate.flags & kFlagFilterReset) {
-        ++counters_.filter_restarts;
-      } else if (f.inflation > 1.0) {
-        ++counters_.filter_opened;
-      }
-    }
+    count_filter_step(counters_, f, filter_->last_fused());
     fused_ = f.estimate;
     roll_ = RollAngle{f.roll_rad, f.roll_sigma_rad};
   }
@@ -222,6 +215,16 @@ const Estimate* Pipeline::complete() noexcept {
   pending_ = false;
   have_last_ = true;
   return &fused_;
+}
+
+void count_filter_step(PipelineCounters& c, const FilteredEstimate& f, bool fused) noexcept {
+  if (!fused) return;
+  ++c.filter_fused;
+  if (f.estimate.flags & kFlagFilterReset) {
+    ++c.filter_restarts;
+  } else if (f.inflation > 1.0) {
+    ++c.filter_opened;
+  }
 }
 
 FilterActivity filter_activity(const PipelineCounters& now, const PipelineCounters& before) noexcept {

@@ -154,6 +154,7 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
   // The smoother's forward pass, kept for the backward one (replay.hpp: memory per instant).
   std::optional<RtsSmoother> smoother;
   if (smoothing) smoother.emplace(config.filter);
+  PipelineCounters smoothing_counts;  // its forward pass's filter_* counters
   std::optional<Output> writer;
   try {
     writer.emplace(config, output);
@@ -202,7 +203,9 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
         }
       }
       if (smoother) {
-        smoother->add(*e);  // written after the backward pass
+        // Written after the backward pass; what its forward pass did is counted now.
+        const FilteredEstimate& forward_pass = smoother->add(*e);
+        count_filter_step(smoothing_counts, forward_pass, smoother->last_fused());
       } else if (pipeline.filtering()) {
         const double roll[2] = {pipeline.roll().rad, pipeline.roll().sigma_rad};
         writer->write(*e, roll);
@@ -342,6 +345,11 @@ ReplayResult replay(const Config& config, const std::filesystem::path& samples,
     result.health_frames = log->health_frames();
   }
   fill_counters();
+  if (smoother) {
+    result.counters.filter_fused = smoothing_counts.filter_fused;
+    result.counters.filter_opened = smoothing_counts.filter_opened;
+    result.counters.filter_restarts = smoothing_counts.filter_restarts;
+  }
 
   try {
     if (!fatal && !writer->file().failed() && result.bad_rows == 0) {

@@ -156,8 +156,10 @@ class RateFilter {
 class RtsSmoother {
  public:
   explicit RtsSmoother(const FilterOptions& options);
-  /// Runs the forward filter on `measurement` and keeps the step (allocates).
-  void add(const Estimate& measurement);
+  /// Runs the forward filter on `measurement` and keeps the step (allocates). Returns the
+  /// forward pass's output (valid until the next add()); last_fused() says whether it fused.
+  const FilteredEstimate& add(const Estimate& measurement);
+  bool last_fused() const noexcept { return filter_.last_fused(); }
   /// The smoothed outputs, one per add() in order: the forward filter's flags, the smoothed
   /// state and covariance where it fused, the input where it did not.
   std::vector<FilteredEstimate> smooth() const;

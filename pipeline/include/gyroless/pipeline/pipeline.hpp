@@ -76,7 +76,8 @@ struct PipelineCounters {
   std::uint64_t outputs_good{0};      // ... by quality
   std::uint64_t outputs_degraded{0};
   std::uint64_t outputs_invalid{0};
-  // The forward filter ([filter] mode = "forward"; zero without it).
+  // The forward filter ([filter] mode = "forward", or the smoother's forward pass in a
+  // replay; zero without either).
   std::uint64_t filter_fused{0};     // estimates it fused
   std::uint64_t filter_opened{0};    // ... with the process noise opened (the motion left the model)
   std::uint64_t filter_restarts{0};  // (re)starts: the first, after a long gap, a wrong sign
@@ -102,6 +103,9 @@ struct FilterActivity {
   }
   bool model_unexplained() const noexcept { return fused >= kMinFused && 2 * opened > fused; }
 };
+/// Counts one output of the forward filter (fused: whether it fused the estimate) into c's
+/// filter_* counters.
+void count_filter_step(PipelineCounters& c, const FilteredEstimate& f, bool fused) noexcept;
 /// The activity from `before` to `now` (all of `now` where the counters started again: a
 /// reload builds a new pipeline).
 FilterActivity filter_activity(const PipelineCounters& now, const PipelineCounters& before) noexcept;
