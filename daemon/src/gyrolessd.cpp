@@ -108,7 +108,7 @@ void log_summary(spdlog::logger& log, const ReplayResult& r) {
     log.info("filter: {} estimates fused, {} with the process noise opened ({:.1f} %), {} restarts",
              a.fused, a.opened, 100.0 * a.opened_share(), a.restarts);
     if (a.model_unexplained()) {
-      log.warn("filter: the process noise was opened on {:.0f} % of the estimates: the motion model "
+      log.warn("filter: the process noise was opened on {:.1f} % of the estimates: the motion model "
                "does not explain them, and the output follows the per-sample estimates (check the "
                "clusters' calibration and [sensor] noise; docs/estimators.md, section 7)",
                100.0 * a.opened_share());

@@ -125,14 +125,18 @@ void Live::log_stats(double now, bool final_line) {
             c.send_errors, c.link_down, c.reopened);
   stats_prev_ = counters_;
   stats_t_ = now;
+  log_filter_activity();
+}
+
+void Live::log_filter_activity() {
   if (config_.filter.mode != FilterMode::kForward) return;
   const PipelineCounters& pc = engine_->pipeline().counters();
   const FilterActivity a = filter_activity(pc, filter_prev_);
   filter_prev_ = pc;
   if (a.model_unexplained()) {
-    log_.warn("filter: the process noise was opened on {:.0f} % of the last {} estimates: the motion "
-              "model does not explain them, and the output follows the per-sample estimates (check "
-              "the clusters' calibration and [sensor] noise; docs/estimators.md, section 7)",
+    log_.warn("filter: the process noise was opened on {:.1f} % of the last {} estimates: the "
+              "motion model does not explain them, and the output follows the per-sample estimates "
+              "(check the clusters' calibration and [sensor] noise; docs/estimators.md, section 7)",
               100.0 * a.opened_share(), a.fused);
   } else {
     log_.info("filter: {} estimates fused, {} with the process noise opened ({:.1f} %), {} restarts",
@@ -271,6 +275,7 @@ void Live::reload() {
     for (std::size_t i = 0; i < inputs_.size(); ++i) add_to_epoll(inputs_[i], kTagInput0 + i);
     add_to_epoll(output_, kTagOutput);
   }
+  log_filter_activity();  // the old pipeline's, since the last stats line
   engine_ = std::move(engine);
   filter_prev_ = PipelineCounters{};  // the new pipeline counts from zero
   config_ = std::move(next);

@@ -93,6 +93,9 @@ class Live final : public OutputSink, public EngineObserver {
   void arm_deadline();
   double arm_tick();
   void log_stats(double now, bool final_line = false);
+  /// With the forward filter: what it did since the last call (one line, a warning where its
+  /// model explained fewer than half of the estimates).
+  void log_filter_activity();
   void set_status(const std::string& s);
   std::string describe_ports() const;
   [[noreturn]] void stall();

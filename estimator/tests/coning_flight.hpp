@@ -15,6 +15,7 @@
 #include <array>
 #include <cmath>
 #include <complex>
+#include <cstdlib>
 #include <numbers>
 #include <random>
 #include <span>
@@ -44,7 +45,7 @@ struct Flight {
   double spin_up_t{0.2}, spin_up_s{0.010};
   double spin_from{30.0}, spin_to{94.0};  // p before and after the spin-up (rad/s)
   double kick_t{0.35}, kick_s{0.015};
-  int kick_axis{1};                        // 1: q (pitch), 2: r (yaw)
+  int kick_axis{1};                        // 1: q (pitch), 2: r (yaw); nothing else
   double kick_radps{6.0};
 
   void at(double t, Vec3& w, Vec3& alpha) const {
@@ -65,6 +66,7 @@ struct Flight {
     w = Vec3(p, z.real(), z.imag());
     alpha = Vec3(pd, zd.real(), zd.imag());
     if (events) {
+      if (kick_axis != 1 && kick_axis != 2) std::abort();  // a test's mistake, not a flight
       const double u = (t - kick_t) / kick_s;
       w[kick_axis] += kick_radps * smooth(u);
       alpha[kick_axis] += kick_radps * smooth_rate(u) / kick_s;

@@ -111,8 +111,8 @@ TEST(Filter, MirroredEventsAreFollowedAsTheOriginals) {
   // Events the defaults were not chosen on: the kick on r instead of q, the kick of -6 rad/s,
   // and a spin-down 94 -> 30 rad/s in 10 ms. Nothing in the filter prefers an axis or a sign,
   // so each must be followed as its original is (EventsOverManySeedsOpenOnlyTheirAxis): the
-  // issue's limits (1.0x spin, 1.5x kick) on every flight and every component, forward and
-  // smoothed, and the quiet axes filtering through the event.
+  // issue's limits (1.0x spin, 1.5x kick) on every flight and every component (so on the mean
+  // too), forward and smoothed, and the quiet axes filtering through the event.
   struct Variant {
     const char* name;
     Flight flight;

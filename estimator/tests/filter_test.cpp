@@ -43,11 +43,11 @@ TEST(Filter, ForwardAndSmootherBeatPerSampleOnAConingRocket) {
 }
 
 TEST(Filter, TheGainsHoldOnConingFlightsTheDefaultsWereNotChosenOn) {
-  // The acceptance must hold on flights we did not write: the same limits and honesty as on
-  // the flight, on coning flights that differ from it (the process noise's defaults
-  // were chosen on the flight and its events alone). Other phases; modes at the
-  // design bandwidth (10 Hz) and at 3 / -5 Hz; 4 and 3 rad/s amplitudes (jerk 1.6e4 rad/s^3,
-  // above the default's 1e4); a slower spin decaying 4x faster.
+  // The acceptance must hold on flights the defaults were not chosen on: the same limits and
+  // honesty as on the flight, on coning flights that differ from it (the process
+  // noise's defaults were chosen on the flight and its events alone). Other phases;
+  // modes at the design bandwidth (10 Hz) and at 3 / -5 Hz; 4 and 3 rad/s amplitudes (jerk
+  // 1.2e4 rad/s^3, above the default's 1e4); a slower spin decaying 4x faster.
   struct Variant {
     const char* name;
     Flight flight;
@@ -290,4 +290,3 @@ TEST(Filter, ProcessNoiseIsTheIntegratedWhiteCrackle) {
 
 }  // namespace
 }  // namespace gyroless
-

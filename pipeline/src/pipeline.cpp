@@ -228,7 +228,9 @@ void count_filter_step(PipelineCounters& c, const FilteredEstimate& f, bool fuse
 }
 
 FilterActivity filter_activity(const PipelineCounters& now, const PipelineCounters& before) noexcept {
-  const bool restarted = now.filter_fused < before.filter_fused;
+  const bool restarted = now.filter_fused < before.filter_fused ||
+                         now.filter_opened < before.filter_opened ||
+                         now.filter_restarts < before.filter_restarts;
   const auto since = [&](std::uint64_t n, std::uint64_t b) { return restarted ? n : n - b; };
   return FilterActivity{since(now.filter_fused, before.filter_fused),
                         since(now.filter_opened, before.filter_opened),

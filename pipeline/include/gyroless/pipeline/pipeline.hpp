@@ -80,7 +80,8 @@ struct PipelineCounters {
   // replay; zero without either).
   std::uint64_t filter_fused{0};     // estimates it fused
   std::uint64_t filter_opened{0};    // ... with the process noise opened (the motion left the model)
-  std::uint64_t filter_restarts{0};  // (re)starts: the first, after a long gap, a wrong sign
+  std::uint64_t filter_restarts{0};  // (re)starts: the first, after a long gap, on a wrong sign,
+                                     // where not even its widest opening explains an estimate
 
   std::uint64_t dropped() const noexcept {
     return unknown_cluster + time_not_finite + time_backwards + duplicates;
@@ -106,8 +107,8 @@ struct FilterActivity {
 /// Counts one output of the forward filter (fused: whether it fused the estimate) into c's
 /// filter_* counters.
 void count_filter_step(PipelineCounters& c, const FilteredEstimate& f, bool fused) noexcept;
-/// The activity from `before` to `now` (all of `now` where the counters started again: a
-/// reload builds a new pipeline).
+/// The activity from `before` to `now`, two readings of one pipeline's counters (all of `now`
+/// where a counter went down: they started again).
 FilterActivity filter_activity(const PipelineCounters& now, const PipelineCounters& before) noexcept;
 
 class Pipeline {
