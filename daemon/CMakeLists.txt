@@ -40,7 +40,7 @@ install(TARGETS gyrolessd RUNTIME DESTINATION bin COMPONENT daemon)  # package g
 if(GYROLESS_BUILD_TESTS)
   # Runs the built binary: label "integration".
   gyroless_add_test(gyrolessd_test LABELS integration
-    SOURCES tests/gyrolessd_test.cpp
+    SOURCES tests/gyrolessd_test.cpp tests/gyrolessd_filter_test.cpp
     LIBS gyroless::pipeline)
   target_include_directories(gyrolessd_test PRIVATE ${PROJECT_SOURCE_DIR}/pipeline/tests)
   target_compile_definitions(gyrolessd_test PRIVATE

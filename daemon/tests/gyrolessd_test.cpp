@@ -1,164 +1,20 @@
 // End-to-end: runs the built gyrolessd binary on generated files and checks its outputs, its
-// messages and its exit codes.
-#include "gyroless/config/config.hpp"
-#include "gyroless/pipeline/rates_csv.hpp"
-#include "gyroless/pipeline/samples_csv.hpp"
-#include "test_support.hpp"
+// messages and its exit codes (the filter's: gyrolessd_filter_test.cpp).
+#include "gyrolessd_fixture.hpp"
 
 #include <gtest/gtest.h>
 
-#include <array>
-#include <charconv>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <limits>
-#include <sstream>
 #include <string>
 #include <sys/stat.h>
-#include <sys/wait.h>
-#include <unistd.h>
 #include <vector>
-
-#ifndef GYROLESSD_PATH
-#error "GYROLESSD_PATH must be defined (the built gyrolessd)"
-#endif
 
 namespace gyroless {
 namespace {
 
-namespace fs = std::filesystem;
-using test::csv_row;
-using test::exact_sample;
-using test::Motion;
-using test::sample_time;
-
-struct Result {
-  int code{-1};
-  std::string output;  // stdout and stderr
-};
-
-std::string shell_quote(const std::string& s) {
-  std::string q = "'";
-  for (const char c : s) {
-    if (c == '\'') {
-      q += "'\\''";
-    } else {
-      q += c;
-    }
-  }
-  return q + "'";
-}
-
-Result run_gyrolessd(const std::vector<std::string>& args) {
-  std::string cmd = shell_quote(GYROLESSD_PATH);
-  for (const auto& a : args) cmd += " " + shell_quote(a);
-  cmd += " 2>&1";
-  Result r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n = 0;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = ::pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-std::vector<std::string> lines_of(const fs::path& p) {
-  std::ifstream in(p);
-  std::vector<std::string> out;
-  std::string l;
-  while (std::getline(in, l)) out.push_back(l);
-  return out;
-}
-
-std::vector<double> fields_of(const std::string& line) {
-  std::vector<double> out;
-  std::size_t start = 0;
-  while (start <= line.size()) {
-    std::size_t end = line.find(',', start);
-    if (end == std::string::npos) end = line.size();
-    double v = std::numeric_limits<double>::quiet_NaN();
-    std::from_chars(line.data() + start, line.data() + end, v);
-    out.push_back(v);
-    start = end + 1;
-  }
-  return out;
-}
-
-/// Replaces line `line` (1-based) of `text`.
-std::string replace_line(const std::string& text, int line, const std::string& replacement) {
-  std::istringstream in(text);
-  std::string out;
-  std::string l;
-  for (int n = 1; std::getline(in, l); ++n) {
-    if (n == line) {
-      if (!replacement.empty()) out += replacement + "\n";
-    } else {
-      out += l + "\n";
-    }
-  }
-  return out;
-}
-
-class Gyrolessd : public ::testing::Test {
- protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    std::string name = std::string(info->test_suite_name()) + "_" + info->name();
-    for (char& c : name) {
-      if (c == '/') c = '_';
-    }
-    dir_ = fs::temp_directory_path() /
-           ("gyrolessd_test_" + std::to_string(::getpid()) + "_" + name);
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    config_ = dir_ / "config.toml";
-    samples_ = dir_ / "SAMPLES.csv";
-    rates_ = dir_ / "RATES.csv";
-    partial_ = dir_ / "RATES.csv.partial";
-  }
-  void TearDown() override {
-    if (!HasFailure()) fs::remove_all(dir_);
-  }
-
-  /// Writes the configuration and returns it parsed (the same numbers gyrolessd will use).
-  Config write_config(const std::string& text) {
-    std::ofstream(config_) << text;
-    return load_config(config_);
-  }
-  /// Exact rows of `instants` sample instants, both clusters, in time order.
-  std::vector<std::string> exact_rows(const Config& cfg, int instants, double* y_max = nullptr) {
-    std::vector<std::string> rows;
-    double m = 0.0;
-    for (int k = 0; k < instants; ++k) {
-      for (const auto& c : cfg.clusters) {
-        const Channels y = exact_sample(c, sample_time(k), motion_);
-        m = std::max(m, y.cwiseAbs().maxCoeff());
-        rows.push_back(csv_row(sample_time(k), c.id, y));
-      }
-    }
-    if (y_max != nullptr) *y_max = m;
-    return rows;
-  }
-  void write_samples(const std::vector<std::string>& rows) {
-    std::ofstream out(samples_, std::ios::binary);
-    out << kSamplesHeader << "\n";
-    for (const auto& r : rows) out << r << "\n";
-  }
-  Result run_replay() {
-    return run_gyrolessd({"--config", config_.string(), "--replay", samples_.string(), "--output",
-                          rates_.string()});
-  }
-
-  fs::path dir_;
-  fs::path config_;
-  fs::path samples_;
-  fs::path rates_;
-  fs::path partial_;
-  Motion motion_;
-};
+using namespace e2e;  // the harness
 
 // ---- accuracy on exact data ------------------------------------------------------------------
 
@@ -484,81 +340,6 @@ TEST_F(Gyrolessd, LiveModeNamesAnInterfaceItCannotOpen) {
   EXPECT_EQ(r.code, 69) << r.output;
   EXPECT_NE(r.output.find("cannot open the input interface: gyrnosuch0:"), std::string::npos)
       << r.output;
-}
-
-TEST_F(Gyrolessd, TheSmootherIsRefusedLiveAndForACandumpOutput) {
-  // It needs the whole recording before its first estimate: live it is a configuration error
-  // (78, before any socket is opened), and a replay to a candump log cannot create its output.
-  write_config(test::two_cluster_toml("gls") + "\n[filter]\nmode = \"smoother\"\n");
-  const Result live = run_gyrolessd({"--config", config_.string()});
-  EXPECT_EQ(live.code, 78) << live.output;
-  EXPECT_NE(live.output.find("runs with --replay only"), std::string::npos) << live.output;
-  write_samples(exact_rows(load_config(config_), 4));
-  const fs::path log = dir_ / "out.log";
-  const Result replay = run_gyrolessd({"--config", config_.string(), "--replay",
-                                       samples_.string(), "--output", log.string()});
-  EXPECT_EQ(replay.code, 73) << replay.output;
-  EXPECT_NE(replay.output.find("writes RATES.csv only"), std::string::npos) << replay.output;
-  EXPECT_FALSE(fs::exists(log));
-  EXPECT_FALSE(fs::exists(fs::path(log.string() + ".partial")));
-}
-
-TEST_F(Gyrolessd, TheFilterAddsTheRollColumnsAndKeepsOneRowPerInstant) {
-  for (const char* mode : {"forward", "smoother"}) {
-    const Config cfg =
-        write_config(test::two_cluster_toml("gls") + "\n[filter]\nmode = \"" + mode + "\"\n");
-    write_samples(exact_rows(cfg, 40));
-    const Result r = run_replay();
-    ASSERT_EQ(r.code, 0) << mode << ": " << r.output;
-    std::ifstream in(rates_);
-    std::string header, line;
-    std::getline(in, header);
-    EXPECT_EQ(header, std::string(kRatesHeader) + ",roll,sigma_roll") << mode;
-    int rows = 0;
-    while (std::getline(in, line)) ++rows;
-    EXPECT_EQ(rows, 40) << mode;
-  }
-}
-
-TEST_F(Gyrolessd, TheSummarySaysWhatTheFilterDidAndWarnsWhenItsModelExplainsNothing) {
-  // A constant rate the model predicts: the summary counts the fused estimates, none opened,
-  // and no warning. Samples that hold w fixed while claiming alpha of a few hundred rad/s^2
-  // (what miscalibrated alpha channels look like): opened on nearly every step, a warning,
-  // with the forward filter and with the smoother (whose forward pass it is).
-  const std::string toml = test::two_cluster_toml("gls") + "\n[filter]\nmode = \"forward\"\n";
-  const Config cfg = write_config(toml);
-  motion_.alpha = Vec3::Zero();
-  write_samples(exact_rows(cfg, 300));
-  Result r = run_replay();
-  ASSERT_EQ(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find("filter: 300 estimates fused, 0 with the process noise opened (0.0 %), 1 restarts"),
-            std::string::npos) << r.output;
-  EXPECT_EQ(r.output.find("does not explain"), std::string::npos) << r.output;
-
-  motion_.alpha = 100.0 * Motion{}.alpha;
-  write_samples(exact_rows(cfg, 300));
-  r = run_replay();
-  ASSERT_EQ(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find("[warning] filter: the process noise was opened on"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("the motion model does not explain them"), std::string::npos) << r.output;
-  // The smoother's forward pass is the same filter: the same counts and the same warning.
-  write_config(test::two_cluster_toml("gls") + "\n[filter]\nmode = \"smoother\"\n");
-  const Result smoothed = run_replay();
-  ASSERT_EQ(smoothed.code, 0) << smoothed.output;
-  const auto filter_line = [](const std::string& out) {
-    const std::size_t at = out.find("filter: 300 estimates fused");
-    return at == std::string::npos ? std::string() : out.substr(at, out.find('\n', at) - at);
-  };
-  EXPECT_FALSE(filter_line(r.output).empty()) << r.output;
-  EXPECT_EQ(filter_line(smoothed.output), filter_line(r.output)) << smoothed.output;
-  EXPECT_NE(smoothed.output.find("[warning] filter: the process noise was opened on"), std::string::npos)
-      << smoothed.output;
-
-  // Without the filter, no filter line.
-  write_config(test::two_cluster_toml("gls"));
-  r = run_replay();
-  ASSERT_EQ(r.code, 0) << r.output;
-  EXPECT_EQ(r.output.find("filter: "), std::string::npos) << r.output;
 }
 
 TEST_F(Gyrolessd, LiveModeWithABadConfigExits78WithEveryDiagnostic) {
