@@ -6,66 +6,31 @@
 #include "gyroless/can/output.hpp"
 #include "gyroless/can/sample.hpp"
 #include "gyroless/config/config.hpp"
+#include "gyrolessd_fixture.hpp"  // the harness that runs gyrolessd
 #include "test_support.hpp"
 
 #include <gtest/gtest.h>
 
 #include <array>
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
 #include <utility>
-#include <sstream>
 #include <string>
-#include <sys/wait.h>
 #include <unistd.h>
 #include <vector>
-
-#ifndef GYROLESSD_PATH
-#error "GYROLESSD_PATH must be defined (the built gyrolessd)"
-#endif
 
 namespace gyroless {
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code{-1};
-  std::string output;
-};
-
-Result run(const std::string& args) {
-  const std::string cmd = std::string("'") + GYROLESSD_PATH + "' " + args + " 2>&1";
-  Result r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf{};
-  std::size_t n = 0;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = ::pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-std::vector<std::string> lines_of(const fs::path& p) {
-  std::ifstream in(p);
-  std::vector<std::string> out;
-  std::string l;
-  while (std::getline(in, l)) out.push_back(l);
-  return out;
-}
-
-std::vector<double> fields_of(const std::string& line) {
-  std::vector<double> out;
-  std::stringstream ss(line);
-  std::string f;
-  while (std::getline(ss, f, ',')) out.push_back(std::strtod(f.c_str(), nullptr));
-  return out;
-}
+using e2e::fields_of;
+using e2e::lines_of;
+using e2e::Result;
+using e2e::run_gyrolessd;
 
 class CandumpReplay : public ::testing::Test {
  protected:
@@ -132,9 +97,8 @@ class CandumpReplay : public ::testing::Test {
     return p;
   }
 
-  std::string args(const fs::path& in, const fs::path& out) const {
-    return "--config '" + config_path_.string() + "' --replay '" + in.string() + "' --output '" +
-           out.string() + "'";
+  std::vector<std::string> args(const fs::path& in, const fs::path& out) const {
+    return {"--config", config_path_.string(), "--replay", in.string(), "--output", out.string()};
   }
 
   fs::path dir_;
@@ -144,7 +108,7 @@ class CandumpReplay : public ::testing::Test {
 
 TEST_F(CandumpReplay, CleanLogGivesTheSameRatesAsTheFrameContents) {
   const fs::path log = write("run.log", good_lines(40));
-  const Result r = run(args(log, dir_ / "rates.csv"));
+  const Result r = run_gyrolessd(args(log, dir_ / "rates.csv"));
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("candump: 80 frames"), std::string::npos) << r.output;
   const auto rows = lines_of(dir_ / "rates.csv");
@@ -160,7 +124,7 @@ TEST_F(CandumpReplay, CleanLogGivesTheSameRatesAsTheFrameContents) {
   // Detected by content too: a log without the .log name.
   const fs::path renamed = dir_ / "run.txt";
   fs::copy_file(log, renamed);
-  const Result r2 = run(args(renamed, dir_ / "rates2.csv"));
+  const Result r2 = run_gyrolessd(args(renamed, dir_ / "rates2.csv"));
   ASSERT_EQ(r2.code, 0) << r2.output;
   EXPECT_EQ(lines_of(dir_ / "rates2.csv"), rows);
 }
@@ -184,7 +148,7 @@ TEST_F(CandumpReplay, BadFramesAreRejectedWithTheirLineAndGoodOnesAllUsed) {
   }
   const fs::path log = write("mixed.log", lines);
   const fs::path clean_log = write("clean.log", clean);
-  const Result r = run(args(log, dir_ / "rates.csv"));
+  const Result r = run_gyrolessd(args(log, dir_ / "rates.csv"));
   EXPECT_EQ(r.code, 65) << r.output;
   EXPECT_FALSE(fs::exists(dir_ / "rates.csv"));
   ASSERT_TRUE(fs::exists(dir_ / "rates.csv.partial"));
@@ -200,7 +164,7 @@ TEST_F(CandumpReplay, BadFramesAreRejectedWithTheirLineAndGoodOnesAllUsed) {
       << r.output;
   EXPECT_NE(r.output.find("40 samples used, 3 bad rows"), std::string::npos) << r.output;
   // Every good frame was used: the partial result equals the clean log's result.
-  const Result rc = run(args(clean_log, dir_ / "clean.csv"));
+  const Result rc = run_gyrolessd(args(clean_log, dir_ / "clean.csv"));
   ASSERT_EQ(rc.code, 0) << rc.output;
   EXPECT_EQ(lines_of(dir_ / "rates.csv.partial"), lines_of(dir_ / "clean.csv"));
 }
@@ -215,7 +179,7 @@ TEST_F(CandumpReplay, ATornTimestampCostsOneInstantOfOneCluster) {
     if (k == 100 && id == 1) p.timestamp_us += 65536;
   });
   const fs::path log = write("torn.log", lines);
-  const Result r = run(args(log, dir_ / "rates.csv"));
+  const Result r = run_gyrolessd(args(log, dir_ / "rates.csv"));
   EXPECT_EQ(r.code, 65) << r.output;  // a rejected frame: the result stays .partial
   EXPECT_NE(r.output.find(log.string() + ":201: cluster 1: rejected frame: timestamp-jump"),
             std::string::npos)
@@ -241,8 +205,8 @@ TEST_F(CandumpReplay, ATornTimestampCostsOneInstantOfOneCluster) {
 
 TEST_F(CandumpReplay, OutputLogDecodesToTheRates) {
   const fs::path log = write("run.log", good_lines(40));
-  ASSERT_EQ(run(args(log, dir_ / "rates.csv")).code, 0);
-  const Result r = run(args(log, dir_ / "out.log"));
+  ASSERT_EQ(run_gyrolessd(args(log, dir_ / "rates.csv")).code, 0);
+  const Result r = run_gyrolessd(args(log, dir_ / "out.log"));
   ASSERT_EQ(r.code, 0) << r.output;
   const auto rows = lines_of(dir_ / "rates.csv");
 
@@ -308,8 +272,8 @@ TEST_F(CandumpReplay, OutputLogDecodesToTheRates) {
 TEST_F(CandumpReplay, WithTheForwardFilterTheRollAngleGoesOutAsCanAerospace312) {
   std::ofstream(config_path_, std::ios::app) << "\n[filter]\nmode = \"forward\"\n";
   const fs::path log = write("run.log", good_lines(40));
-  ASSERT_EQ(run(args(log, dir_ / "rates.csv")).code, 0);
-  const Result r = run(args(log, dir_ / "out.log"));
+  ASSERT_EQ(run_gyrolessd(args(log, dir_ / "rates.csv")).code, 0);
+  const Result r = run_gyrolessd(args(log, dir_ / "out.log"));
   ASSERT_EQ(r.code, 0) << r.output;
   const auto rows = lines_of(dir_ / "rates.csv");
   ASSERT_EQ(rows.size(), 41u);

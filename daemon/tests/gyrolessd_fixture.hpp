@@ -1,6 +1,6 @@
 // The end-to-end tests' harness: runs the built gyrolessd binary (GYROLESSD_PATH) on files in a
 // per-test directory and collects its exit code and output (gyrolessd_test.cpp,
-// gyrolessd_filter_test.cpp).
+// gyrolessd_filter_test.cpp, candump_replay_test.cpp).
 #pragma once
 
 #include "gyroless/config/config.hpp"
