@@ -141,35 +141,38 @@ inline std::vector<Estimate> estimates_of(const std::vector<FilteredEstimate>& v
   return out;
 }
 
-/// RMS error per component over samples with t in [from, to).
-inline Vec6 rms(const Flown& run, const std::vector<Estimate>& est, double from, double to) {
-  Vec6 sq = Vec6::Zero();
+/// fn(k, e) for every sample k with t in [from, to): e = (w, alpha) of est[k] minus the truth.
+/// Returns how many samples that was.
+template <typename Fn>
+int for_each_error(const Flown& run, const std::vector<Estimate>& est, double from, double to, Fn&& fn) {
   int n = 0;
   for (std::size_t k = 0; k < run.t.size(); ++k) {
     if (run.t[k] < from || run.t[k] >= to) continue;
     Vec6 x;
     x << est[k].w, est[k].alpha;
-    sq += (x - run.truth[k]).cwiseAbs2();
+    fn(k, Vec6(x - run.truth[k]));
     ++n;
   }
+  return n;
+}
+
+/// RMS error per component over samples with t in [from, to).
+inline Vec6 rms(const Flown& run, const std::vector<Estimate>& est, double from, double to) {
+  Vec6 sq = Vec6::Zero();
+  const int n = for_each_error(run, est, from, to, [&](std::size_t, const Vec6& e) { sq += e.cwiseAbs2(); });
   return (sq / n).cwiseSqrt();
 }
 
 /// Normalised errors e / sigma over [from, to): their RMS per component and the share within 1.
 inline void expect_honest(const Flown& run, const std::vector<Estimate>& est, double from, double to,
-                   const char* what) {
+                          const char* what) {
   Vec6 z2 = Vec6::Zero();
   Vec6 within = Vec6::Zero();
-  int n = 0;
-  for (std::size_t k = 0; k < run.t.size(); ++k) {
-    if (run.t[k] < from || run.t[k] >= to) continue;
-    Vec6 x;
-    x << est[k].w, est[k].alpha;
-    const Vec6 z = (x - run.truth[k]).cwiseQuotient(est[k].cov.diagonal().cwiseSqrt());
+  const int n = for_each_error(run, est, from, to, [&](std::size_t k, const Vec6& e) {
+    const Vec6 z = e.cwiseQuotient(est[k].cov.diagonal().cwiseSqrt());
     z2 += z.cwiseAbs2();
     within += (z.cwiseAbs().array() < 1.0).cast<double>().matrix();
-    ++n;
-  }
+  });
   for (int c = 0; c < 6; ++c) {
     const double spread = std::sqrt(z2[c] / n);
     EXPECT_GT(spread, 0.5) << what << " component " << c;
