@@ -1,7 +1,7 @@
 # gyrolessd: a thin main over gyroless_daemon (command line, logging, exit codes), which drives
 # the pipeline library.
 add_library(gyroless_daemon src/gyrolessd.cpp src/sd_notify.cpp src/journal_sink.cpp
-  src/engine.cpp src/live.cpp src/live_ports.cpp src/realtime.cpp)
+  src/engine.cpp src/live.cpp src/live_ports.cpp src/realtime.cpp src/filter_log.cpp)
 add_library(gyroless::daemon ALIAS gyroless_daemon)
 target_include_directories(gyroless_daemon PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)

@@ -4,6 +4,7 @@
 #include "gyroless/pipeline/calibrations.hpp"
 #include "gyroless/daemon/journal_sink.hpp"
 #include "gyroless/daemon/live.hpp"
+#include "filter_log.hpp"
 
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
@@ -104,15 +105,7 @@ void log_summary(spdlog::logger& log, const ReplayResult& r) {
     log.info("replay: {} instants while the estimators warmed up got no row", r.warming_up);
   }
   if (r.counters.filter_fused > 0) {
-    const FilterActivity a = filter_activity(r.counters, PipelineCounters{});
-    log.info("filter: {} estimates fused, {} with the process noise opened ({:.1f} %), {} restarts",
-             a.fused, a.opened, 100.0 * a.opened_share(), a.restarts);
-    if (a.model_unexplained()) {
-      log.warn("filter: the process noise was opened on {:.1f} % of the estimates: the motion model "
-               "does not explain them, and the output follows the per-sample estimates (check the "
-               "clusters' calibration and [sensor] noise; docs/estimators.md, section 7)",
-               100.0 * a.opened_share());
-    }
+    log_filter_activity(log, filter_activity(r.counters, PipelineCounters{}), true);
   }
   for (const auto& c : r.clusters) {
     log.info("  cluster {}: {} samples, {} invalid estimates, {} rejected by fusion, missing "

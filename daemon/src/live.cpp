@@ -6,6 +6,7 @@
 #include "gyroless/daemon/gyrolessd.hpp"
 #include "gyroless/pipeline/calibrations.hpp"
 #include "gyroless/socketcan/unique_fd.hpp"
+#include "filter_log.hpp"
 #include "live_loop.hpp"
 #include "realtime.hpp"
 
@@ -133,15 +134,7 @@ void Live::log_filter_activity() {
   const PipelineCounters& pc = engine_->pipeline().counters();
   const FilterActivity a = filter_activity(pc, filter_prev_);
   filter_prev_ = pc;
-  if (a.model_unexplained()) {
-    log_.warn("filter: the process noise was opened on {:.1f} % of the last {} estimates: the "
-              "motion model does not explain them, and the output follows the per-sample estimates "
-              "(check the clusters' calibration and [sensor] noise; docs/estimators.md, section 7)",
-              100.0 * a.opened_share(), a.fused);
-  } else {
-    log_.info("filter: {} estimates fused, {} with the process noise opened ({:.1f} %), {} restarts",
-              a.fused, a.opened, 100.0 * a.opened_share(), a.restarts);
-  }
+  gyroless::log_filter_activity(log_, a, false);
 }
 
 void Live::stall() {
