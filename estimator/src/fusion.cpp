@@ -25,6 +25,7 @@ Estimate to_body(const Estimate& c, const Mount& mount) noexcept {
   rr.topLeftCorner<3, 3>() = r;
   rr.bottomRightCorner<3, 3>() = r;
   b.cov = rr * c.cov * rr.transpose();
+  b.cov_static = rr * c.cov_static * rr.transpose();
   return b;
 }
 
@@ -170,6 +171,22 @@ Estimate Fuser::fuse(std::span<const Estimate> estimates, std::span<bool> reject
   out.w = x.head<3>();
   out.alpha = x.tail<3>();
   out.cov = cov;
+  // The static part: the clusters' static errors are independent of each other, so it is
+  // sum_k T_k S_k T_k^T with the weight T_k the fusion gives cluster k (cov I_k; 1/m for
+  // the mean).
+  out.cov_static.setZero();
+  for (int i = 0; i < m; ++i) {
+    const auto ui = static_cast<std::size_t>(i);
+    if (index_[ui] < 0) continue;
+    const Mat6& sk = estimates[static_cast<std::size_t>(index_[ui])].cov_static;
+    if (sk.isZero(0.0)) continue;
+    if (options_.method == FusionMethod::kMean) {
+      out.cov_static += sk / (static_cast<double>(m) * m);
+    } else {
+      const Mat6 t = cov * info_[ui];
+      out.cov_static.noalias() += t * sk * t.transpose();
+    }
+  }
   out.clusters = used;
   // sensor-isolated: of the clusters that contributed (not of those rejected as outliers).
   for (int i = 0; i < m; ++i) {

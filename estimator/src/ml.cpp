@@ -20,6 +20,7 @@
 // -w: q(-w) - q(w), which only the Coriolis terms make non-zero.
 #include "internal.hpp"
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>
@@ -672,6 +673,51 @@ Mat6 reduced_covariance(const Reduced& red, const WSolution& sol) noexcept {
   return out;
 }
 
+/// The part of the GLS (w, alpha) covariance that the sensors' static errors make. Linearised
+/// at the solution, the estimate of theta = (f0, alpha, w) is theta = M J^T W y, with J = H D
+/// the Jacobian of the predictions (D = diag(I6, G), G = dv/dw), W the weights and
+/// M = (J^T W J)^-1. Under the sensor model C = W^-1 its covariance is M; the share of it
+/// that the uncorrelated variance u I of C makes is u M (J^T W^2 J) M, and the rest,
+///   cov_static = M - u M (J^T W^2 J) M  (= M J^T W C_static W J M),
+/// is what the static errors make. J^T W J and J^T W^2 J are the fit's normal matrices
+/// (accumulate()) of the weights W and u W^2, taken through D. Zero where M is not finite.
+Mat6 gls_static_covariance(const Design& d, const Weights& wt, const Vec3& w_lin, double u) noexcept {
+  Weights w2;
+  for (std::size_t i = 0; i < kLanes; ++i) {
+    Mat3 m;
+    m << wt.e[0][i], wt.e[3][i], wt.e[4][i], wt.e[3][i], wt.e[1][i], wt.e[5][i], wt.e[4][i],
+        wt.e[5][i], wt.e[2][i];
+    const Mat3 m2 = u * (m * m);
+    for (int a = 0; a < 3; ++a)
+      for (int b = a; b < 3; ++b) w2.e[static_cast<std::size_t>(sym6(a, b))][i] = m2(a, b);
+  }
+  Mat15 n, nu;
+  Vec15 unused;
+  accumulate(d, wt, n, unused);
+  accumulate(d, w2, nu, unused);
+  n.triangularView<Eigen::StrictlyLower>() = n.transpose();
+  nu.triangularView<Eigen::StrictlyLower>() = nu.transpose();
+  Eigen::Matrix<double, 15, 9> dm = Eigen::Matrix<double, 15, 9>::Zero();
+  dm.topLeftCorner<6, 6>().setIdentity();
+  dm.bottomRightCorner<9, 3>() = times_jacobian(Mat9::Identity(), w_lin);
+  const Mat9 nt = dm.transpose() * n * dm;
+  const Mat9 ut = dm.transpose() * nu * dm;
+  // theta's entries differ by orders of magnitude (m/s^2, rad/s^2, rad/s): solved scaled.
+  const Vec9 sc = nt.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+  const Eigen::LDLT<Mat9> ldlt(sc.asDiagonal() * nt * sc.asDiagonal());
+  if (ldlt.info() != Eigen::Success) return Mat6::Zero();
+  const Mat9 m = sc.asDiagonal() * ldlt.solve(Mat9::Identity()) * sc.asDiagonal();
+  Mat69 e;  // M's rows of (w, alpha)
+  e.topRows<3>() = m.middleRows<3>(6);
+  e.bottomRows<3>() = m.middleRows<3>(3);
+  Mat6 all;
+  all.leftCols<3>() = e.middleCols<3>(6);
+  all.rightCols<3>() = e.middleCols<3>(3);
+  Mat6 out = all - e * ut * e.transpose();
+  out = 0.5 * (out + out.transpose());
+  return out.allFinite() ? out : Mat6::Zero();
+}
+
 }  // namespace
 
 Estimate estimate_ml(const ClusterGeometry& g, const ClusterSample& s, const EstimatorOptions& o,
@@ -771,6 +817,13 @@ Estimate detail::estimate_ml_masked(const ClusterGeometry& g, const ClusterSampl
   e.cov = reduced_covariance(red, sol);
   if (!e.cov.allFinite() || !e.w.allFinite() || !e.alpha.allFinite()) {
     return detail::invalid_estimate(s.t, flags | kFlagIllConditioned | kFlagNoRate);
+  }
+  // ML's weights are isotropic, so its static part is the bias's share of the white variance.
+  const double uncorrelated = o.sensor.uncorrelated_variance();
+  if (error_aware) {
+    e.cov_static = gls_static_covariance(d, wt, sol.w_lin, uncorrelated);
+  } else if (o.sensor.white_variance() > uncorrelated) {
+    e.cov_static = e.cov * (1.0 - uncorrelated / o.sensor.white_variance());
   }
   const double llr = 0.5 * (cost.minus - cost.plus);
   if (!(llr >= o.sign_llr_threshold) && e.w.squaredNorm() > e.cov.topLeftCorner<3, 3>().trace()) {

@@ -165,5 +165,40 @@ TEST(Fusion, NoUsableClusterGivesAnInvalidEstimate) {
   EXPECT_TRUE(rejected[0] && rejected[1]);
 }
 
+TEST(Fusion, TheStaticPartIsFusedWithTheWeightsOfTheEstimates) {
+  // Each cluster's static errors are its own (independent between clusters), so the fused
+  // static part is sum_k T_k S_k T_k^T with the fusion's weight T_k of cluster k: with two
+  // equal covariances T_k = 1/2, for the mean and for information fusion alike, and with
+  // covariances C and 3 C, T = 3/4 and 1/4. to_body rotates it as it rotates the covariance.
+  Estimate a, b;
+  a.quality = b.quality = Quality::kGood;
+  a.w = b.w = Vec3(94.0, 1.0, -1.0);
+  Mat6 c = Mat6::Identity();
+  c(0, 3) = c(3, 0) = 0.3;
+  Mat6 s1 = 0.5 * c, s2 = Mat6::Zero();
+  s2(1, 1) = 0.7;
+  a.cov = b.cov = c;
+  a.cov_static = s1;
+  b.cov_static = s2;
+  for (const FusionMethod m : {FusionMethod::kMean, FusionMethod::kInformation}) {
+    FusionOptions fo;
+    fo.method = m;
+    Fuser fuser(2, fo);
+    const std::array<Estimate, 2> in{a, b};
+    const Estimate f = fuser.fuse(in, {}, 2);
+    EXPECT_LT((f.cov_static - 0.25 * (s1 + s2)).norm(), 1e-12) << static_cast<int>(m);
+  }
+  b.cov = 3.0 * c;
+  Fuser fuser(2, FusionOptions{});
+  const std::array<Estimate, 2> in{a, b};
+  const Estimate f = fuser.fuse(in, {}, 2);
+  EXPECT_LT((f.cov_static - (0.5625 * s1 + 0.0625 * s2)).norm(), 1e-12);
+  Mount mount;
+  mount.body_from_cluster = rotation_zyx(0.3, -0.7, 2.0);
+  Mat6 rr = Mat6::Zero();
+  rr.topLeftCorner<3, 3>() = rr.bottomRightCorner<3, 3>() = mount.body_from_cluster;
+  EXPECT_LT((to_body(a, mount).cov_static - rr * s1 * rr.transpose()).norm(), 1e-12);
+}
+
 }  // namespace
 }  // namespace gyroless

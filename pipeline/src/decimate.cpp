@@ -22,6 +22,7 @@ const Estimate* EstimateAverager::add(const Estimate& e) noexcept {
     sum_.w.setZero();
     sum_.alpha.setZero();
     sum_.cov.setZero();
+    sum_.cov_static.setZero();
     sum_.chi2 = 0.0;
   }
   ++count_;
@@ -32,6 +33,7 @@ const Estimate* EstimateAverager::add(const Estimate& e) noexcept {
     sum_.w += e.w;
     sum_.alpha += e.alpha;
     sum_.cov += e.cov;
+    sum_.cov_static += e.cov_static;
     sum_.chi2 += e.chi2;
     sum_.dof = e.dof;
     sum_.iterations = e.iterations;
@@ -52,6 +54,7 @@ const Estimate* EstimateAverager::add(const Estimate& e) noexcept {
     out.w = sum_.w / k;
     out.alpha = sum_.alpha / k;
     out.cov = sum_.cov / k;
+    out.cov_static = sum_.cov_static / k;
     out.chi2 = sum_.chi2 / k;
     out.dof = sum_.dof;
     out.iterations = sum_.iterations;

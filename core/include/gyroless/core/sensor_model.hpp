@@ -22,6 +22,12 @@ struct SensorUncertainty {
            adc_lsb_mps2 * adc_lsb_mps2 / 12.0;
   }
 
+  /// The part of white_variance() that is new at every sample: noise^2 + lsb^2 / 12 (the bias
+  /// is the same from one sample to the next; the noise dithers the quantisation).
+  double uncorrelated_variance() const noexcept {
+    return noise_mps2 * noise_mps2 + adc_lsb_mps2 * adc_lsb_mps2 / 12.0;
+  }
+
   /// Covariance of one triaxial output whose true specific force is f:
   ///   C^2 (|f|^2 I + f f^T) + (S^2 - 2 C^2) diag(f o f) + white_variance() I.
   Mat3 covariance(const Vec3& f) const noexcept {

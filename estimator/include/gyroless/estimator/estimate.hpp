@@ -39,6 +39,11 @@ struct Estimate {
   Vec3 w{Vec3::Zero()};             // angular rate (rad/s)
   Vec3 alpha{Vec3::Zero()};         // angular acceleration (rad/s^2)
   Mat6 cov{Mat6::Identity() * 1e12};  // covariance of (w, alpha)
+  /// The part of `cov` that the sensors' static errors (scale factor, cross-axis, bias) make:
+  /// the same from one sample to the next, so no averaging over time reduces it
+  /// (docs/estimators.md, "Static and white errors"). cov - cov_static is the part that is new
+  /// at every sample (noise, quantisation). Zero where the estimator does not separate them.
+  Mat6 cov_static{Mat6::Zero()};
   std::uint32_t flags{kFlagNone};
   Quality quality{Quality::kInvalid};
   double chi2{0.0};                 // weighted residual sum of squares (where defined)
