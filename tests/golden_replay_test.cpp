@@ -157,15 +157,15 @@ TEST(GoldenReplay, CommittedGlsOutputAgreesWithTheTruth) {
 }
 
 TEST(GoldenReplay, CommittedFilterOutputsAgreeWithTheTruthAndIntegrateTheRoll) {
-  // The forward filter and the smoother over the same samples: rates within 5 per-sample GLS
-  // sigmas of the truth at every row, and the roll angle within 5 of its sigma of the truth's
+  // The forward filter and the smoother over the same samples: rates within 5 of their own
+  // sigma of the truth at every row, and the roll angle within 5 of its sigma of the truth's
   // trapezoidal integral of p from the first row. The samples carry the paper's static errors
-  // (uncalibrated sensors), which no filter averages away and which GLS's sigma includes: the
-  // filter must not make the rates worse than that honest bound. Its own sigma is optimistic
-  // here, as docs/estimators.md section 7 says and the daemon warns (the smoother's r error
-  // reaches 5.5 of it); Filter.* checks it on white errors, where it is honest.
-  expect_agrees_with_truth("rocket2.gls-forward", 1e9, 1e9, "rocket2.gls");
-  expect_agrees_with_truth("rocket2.gls-smoother", 1e9, 1e9, "rocket2.gls");
+  // (uncalibrated sensors), which no filter averages away: the filter fuses only the white
+  // part of GLS's covariance and adds the static part to its sigma (docs/estimators.md
+  // section 7), so its own sigma is honest here (largest error 1.6 sigma; fused as white
+  // noise, the smoother's r error reached 5.5).
+  expect_agrees_with_truth("rocket2.gls-forward", 1e9, 1e9);
+  expect_agrees_with_truth("rocket2.gls-smoother", 1e9, 1e9);
   const Table truth = read_csv(golden_dir() / "rocket2.truth.csv");
   for (const std::string name : {"rocket2.gls-forward", "rocket2.gls-smoother"}) {
     const Table est = read_csv(golden_dir() / (name + ".rates.csv.chk"));

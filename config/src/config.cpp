@@ -519,12 +519,12 @@ Config parse_document(Context& ctx, const toml::table& root) {
 
 namespace {
 
-/// The motion-model filter takes each estimate's error as new at every sample. Static sensor
-/// errors (scale factor, cross-axis, bias) are not: the filter cannot average them away, its
-/// sigma comes out too small, and a static error of the angular acceleration leaks into the
-/// rate through the kinematics (docs/estimators.md, section 7). A warning at the [filter]
-/// mode key when the filter is on and a cluster without a calibration file is assumed to
-/// have such errors.
+/// The motion-model filter cannot average static sensor errors (scale factor, cross-axis,
+/// bias) away: on sensors that have them uncalibrated it opens on nearly every step and
+/// follows the per-sample estimates, and with ml, whose covariance assumes calibrated
+/// sensors, its sigma comes out too small (docs/estimators.md, section 7). A warning at the
+/// [filter] mode key when the filter is on and a cluster without a calibration file is
+/// assumed to have such errors.
 void warn_filter_on_uncalibrated_sensors(Config& cfg, const toml::table& root,
                                          std::string_view source) {
   if (cfg.filter.mode == FilterMode::kOff) return;
@@ -548,9 +548,9 @@ void warn_filter_on_uncalibrated_sensors(Config& cfg, const toml::table& root,
           ids + " have no calibration file and [sensor] assumes static errors (scale " +
           g(s.scale_sigma) + ", cross-axis " + g(s.cross_axis_sigma) + ", bias " +
           g(s.bias_sigma_mps2) +
-          " m/s^2). The filter cannot average static errors away: its sigma is too small there, "
-          "and a static error of the angular acceleration leaks into the rate (up to twice the "
-          "per-sample RMS on the spin axis in the HIL rocket flight). Calibrate the clusters "
+          " m/s^2). The filter cannot average static errors away: on these sensors it follows "
+          "the per-sample estimates and gains nothing (and with method ml, whose sigma assumes "
+          "calibrated sensors, its sigma is too small). Calibrate the clusters "
           "(docs/calibration.md) or use mode = \"off\" (docs/estimators.md, section 7)"});
 }
 

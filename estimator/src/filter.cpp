@@ -98,6 +98,27 @@ Vec6 measurement_of(const Estimate& m) noexcept {
 
 Mat6 symmetric(const Mat6& c) noexcept { return 0.5 * (c + c.transpose()); }
 
+/// The measurement covariance the filter fuses with: the part of the estimate's covariance
+/// that is new at every sample (noise, quantisation). The static part (Estimate::cov_static)
+/// is not: where it is common to consecutive samples the filter cannot tell it from motion,
+/// and where it is not (at 2 kHz on a 1 kHz drive, consecutive samples see the vibrators'
+/// Coriolis signal with opposite signs, so a share of it alternates, and its angular
+/// acceleration is not the derivative of its rate) it contradicts the motion model. Fused as
+/// white noise it was averaged away on paper, and the filter integrated the static error of
+/// alpha into the rate. Fused as what it is, it is added to the output's covariance
+/// (RateFilter::output); where it is large (uncalibrated sensors) the innovations say so, the
+/// filter opens, and its output follows the per-sample estimates with their sigma.
+/// At least a thousandth of the whole covariance: a sensor model without noise has no
+/// uncorrelated part, and its estimates are then all static (the filter opens and follows
+/// them). Where even that is not positive definite, all of it.
+constexpr double kWhiteFloor = 1e-3;
+Mat6 fused_covariance(const Estimate& m) noexcept {
+  if (m.cov_static.isZero(0.0)) return symmetric(m.cov);
+  const Mat6 white = symmetric(m.cov - m.cov_static) + kWhiteFloor * symmetric(m.cov);
+  const Eigen::LLT<Mat6> llt(white);
+  return llt.info() == Eigen::Success ? white : symmetric(m.cov);
+}
+
 /// One axis's whitened (w_a, alpha_a) innovation v = L^-1 nu (L the Cholesky factor of its
 /// 2x2 block of S), in closed form: it is computed every step. False where that block is not
 /// positive definite.
@@ -177,10 +198,13 @@ StateMat opened(const StateMat& q, const Vec3& o) noexcept {
 
 /// The measurement with the opposite global sign of w: (-w, alpha), and the cross covariance
 /// of w and alpha flipped with it.
-void flip_sign(Vec6& z, Mat6& r) noexcept {
-  z.head<3>() = -z.head<3>();
+void flip_cross(Mat6& r) noexcept {
   r.topRightCorner<3, 3>() = -r.topRightCorner<3, 3>();
   r.bottomLeftCorner<3, 3>() = -r.bottomLeftCorner<3, 3>();
+}
+void flip_sign(Vec6& z, Mat6& r) noexcept {
+  z.head<3>() = -z.head<3>();
+  flip_cross(r);
 }
 
 }  // namespace
@@ -249,23 +273,27 @@ void RateFilter::reset() noexcept {
   fused_ = false;
   x_.setZero();
   p_.setZero();
+  static_.setZero();
+  roll_static_sigma_ = 0.0;
 }
 
 void RateFilter::reset_roll() noexcept {
   x_[kPhi] = 0.0;
   p_.row(kPhi).setZero();
   p_.col(kPhi).setZero();
+  roll_static_sigma_ = 0.0;
 }
 
-void RateFilter::start(const Estimate& m, bool keep_roll) noexcept {
+void RateFilter::start(const Vec6& z, const Mat6& r, double t, bool keep_roll) noexcept {
   const double phi = keep_roll ? x_[kPhi] : 0.0;
   const double phi_var = keep_roll ? p_(kPhi, kPhi) : 0.0;
+  if (!keep_roll) roll_static_sigma_ = 0.0;
   x_.setZero();
   p_.setZero();
   x_[kPhi] = phi;
   p_(kPhi, kPhi) = phi_var;
-  x_.segment<6>(kW) = measurement_of(m);
-  p_.block<6, 6>(kW, kW) = symmetric(m.cov);
+  x_.segment<6>(kW) = z;
+  p_.block<6, 6>(kW, kW) = r;
   // The jerk and snap are not measured: their priors are the vehicle's jerk amplitude J and
   // J w_b (the snap of coning at the bandwidth).
   double amplitude = options_.jerk_radps3;
@@ -273,10 +301,19 @@ void RateFilter::start(const Estimate& m, bool keep_roll) noexcept {
     for (int a = 0; a < 3; ++a) p_(at_order(l, a), at_order(l, a)) = amplitude * amplitude;
     amplitude *= 2.0 * std::numbers::pi * options_.bandwidth_hz;
   }
-  t_ = m.t;
+  t_ = t;
   opening_ = Vec3::Ones();
   drift_.setZero();
   initialised_ = true;
+}
+
+void RateFilter::take_static(const Estimate& m, bool flipped, double dt) noexcept {
+  static_ = symmetric(m.cov_static);
+  if (flipped) flip_cross(static_);
+  // The static error of p is common to the samples of the step and to the steps around it:
+  // its integral into the roll angle is bounded by the sum of its sigmas (Minkowski), not
+  // the root sum of their squares.
+  roll_static_sigma_ += std::sqrt(std::max(0.0, static_(0, 0))) * dt;
 }
 
 FilteredEstimate RateFilter::output(const Estimate& m, std::uint32_t extra_flags,
@@ -285,10 +322,11 @@ FilteredEstimate RateFilter::output(const Estimate& m, std::uint32_t extra_flags
   out.estimate = m;
   out.estimate.w = x_.segment<3>(kW);
   out.estimate.alpha = x_.segment<3>(kAlpha);
-  out.estimate.cov = p_.block<6, 6>(kW, kW);
+  out.estimate.cov = p_.block<6, 6>(kW, kW) + static_;
+  out.estimate.cov_static = static_;
   out.estimate.flags = m.flags | extra_flags;
   out.roll_rad = x_[kPhi];
-  out.roll_sigma_rad = std::sqrt(std::max(0.0, p_(kPhi, kPhi)));
+  out.roll_sigma_rad = std::sqrt(std::max(0.0, p_(kPhi, kPhi)) + roll_static_sigma_ * roll_static_sigma_);
   out.inflation = inflation;
   return out;
 }
@@ -304,20 +342,24 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
       const double dt = m.t - t_;
       const StateMat f = transition(dt);
       out.roll_rad = f.row(kPhi).dot(x_);
-      out.roll_sigma_rad = std::sqrt(std::max(
-          0.0, f.row(kPhi).dot(p_ * f.row(kPhi).transpose()) + process_noise(dt, q_)(kPhi, kPhi)));
+      const double roll_static = roll_static_sigma_ + std::sqrt(std::max(0.0, static_(0, 0))) * dt;
+      out.roll_sigma_rad = std::sqrt(
+          std::max(0.0, f.row(kPhi).dot(p_ * f.row(kPhi).transpose()) + process_noise(dt, q_)(kPhi, kPhi)) +
+          roll_static * roll_static);
     } else {
       out.roll_rad = x_[kPhi];
-      out.roll_sigma_rad = std::sqrt(std::max(0.0, p_(kPhi, kPhi)));
+      out.roll_sigma_rad =
+          std::sqrt(std::max(0.0, p_(kPhi, kPhi)) + roll_static_sigma_ * roll_static_sigma_);
     }
     return out;
   }
 
   Vec6 z = measurement_of(m);
-  Mat6 r = symmetric(m.cov);
+  Mat6 r = fused_covariance(m);
   const bool ambiguous = (m.flags & kFlagSignAmbiguous) != 0;
   if (!initialised_) {
-    start(m, false);
+    start(z, r, m.t, false);
+    take_static(m, false, 0.0);
     step_ = StepInfo{m.t, true, 0.0, Vec3::Constant(q_)};
     fused_ = true;
     return output(m, kFlagFilterReset, 1.0);
@@ -339,13 +381,13 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   const StateMat& q = q_step_;
   // Start again from this estimate (with the sign chosen so far), the roll angle predicted
   // across the step.
+  // Whether z (and r) carry the opposite sign of the estimate's w.
+  const auto flipped = [&]() noexcept { return z.head<3>().dot(m.w) < 0.0; };
   const auto restart = [&]() noexcept {
     x_ = x_pred;
     p_ = fpf + q;
-    Estimate signed_m = m;
-    signed_m.w = z.head<3>();
-    signed_m.cov = r;
-    start(signed_m, true);
+    start(z, r, m.t, true);
+    take_static(m, flipped(), dt);
     step_ = StepInfo{m.t, true, dt, Vec3::Constant(q_)};
     fused_ = true;
     return output(m, kFlagFilterReset, 1.0);
@@ -484,6 +526,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     for (int i = j; i < kFilterStates; ++i) p_(i, j) = p_pred(i, j) - w.col(i).dot(w.col(j));
   p_.triangularView<Eigen::StrictlyUpper>() = p_.transpose();
   t_ = m.t;
+  take_static(m, flipped(), dt);
   step_ = StepInfo{m.t, false, dt, opening * q_};
   opening_ = opening;
   fused_ = true;

@@ -71,9 +71,10 @@ std::vector<FilteredEstimate> RtsSmoother::smooth() const {
     FilteredEstimate& o = out[j];
     o.estimate.w = xs[i].segment<3>(1);
     o.estimate.alpha = xs[i].segment<3>(4);
-    o.estimate.cov = ps[i].block<6, 6>(1, 1);
+    o.estimate.cov = ps[i].block<6, 6>(1, 1) + steps_[i].cov_static;
     o.roll_rad = xs[i][0];
-    o.roll_sigma_rad = std::sqrt(std::max(0.0, ps[i](0, 0)));
+    o.roll_sigma_rad = std::sqrt(std::max(0.0, ps[i](0, 0)) +
+                                 steps_[i].roll_static_sigma * steps_[i].roll_static_sigma);
   }
   return out;
 }

@@ -81,15 +81,28 @@ struct Flown {
   std::vector<Estimate> per_sample;  // ML of each sample (fused over the clusters)
 };
 
+/// The sensors of a flight: by default calibrated (50 mg white noise alone) and estimated by
+/// ML. With static errors, every cluster's sensors get their own, drawn once per flight from
+/// `errors` (with a generator of their own: the noise is the same as without them).
+struct Sensors {
+  SensorUncertainty errors{kNoise, 0.0, 0.0, 0.0, 0.0};
+  bool gls{false};  // the error-aware estimator, which assumes `errors`
+};
+
 /// Per-sample ML of `clusters` independent clusters (same motion, their own f0 and noise),
 /// information-fused, samples k = 0 .. n-1 at kRate.
-inline Flown fly(const Flight& flight, int clusters, std::size_t n, std::uint64_t seed) {
+inline Flown fly(const Flight& flight, int clusters, std::size_t n, std::uint64_t seed,
+                 const Sensors& sensors = Sensors{}) {
   const ClusterGeometry g;
   EstimatorOptions o;
+  o.sensor = sensors.errors;
   o.sensor.noise_mps2 = kNoise;
-  o.sensor.scale_sigma = 0.0;
-  o.sensor.cross_axis_sigma = 0.0;
   std::mt19937_64 rng(seed);
+  std::mt19937_64 static_rng(seed ^ 0x5eed5eedULL);
+  std::vector<StaticErrors> statics;
+  const bool with_static = sensors.errors.scale_sigma > 0.0 || sensors.errors.cross_axis_sigma > 0.0 ||
+                           sensors.errors.bias_sigma_mps2 > 0.0;
+  for (int c = 0; c < clusters && with_static; ++c) statics.push_back(StaticErrors::draw(static_rng, o.sensor));
   Fuser fuser(static_cast<std::size_t>(clusters), FusionOptions{});
   std::vector<Estimate> per(static_cast<std::size_t>(clusters));
   bool rejected[4] = {};
@@ -101,8 +114,9 @@ inline Flown fly(const Flight& flight, int clusters, std::size_t n, std::uint64_
     flight.at(t, w, alpha);
     for (int c = 0; c < clusters; ++c) {
       ClusterSample s = test::exact_sample(g, t, Vec3(5.0 * c, -9.81, 30.0), w, alpha);
+      if (with_static) s.y = statics[static_cast<std::size_t>(c)].apply(s.y);
       test::add_white_noise(s.y, rng, kNoise);
-      per[static_cast<std::size_t>(c)] = estimate_ml(g, s, o, false, k > 0 ? &hint : nullptr);
+      per[static_cast<std::size_t>(c)] = estimate_ml(g, s, o, sensors.gls, k > 0 ? &hint : nullptr);
     }
     const Estimate e = clusters == 1 ? per[0]
                                      : fuser.fuse(per, std::span<bool>(rejected, static_cast<std::size_t>(clusters)), clusters);

@@ -1,9 +1,8 @@
-// The static part of an estimate's covariance (Estimate::cov_static; docs/estimators.md,
-// "Static and white errors"). The sensors' scale factor, cross-axis
+// The static part of an estimate's covariance (Estimate::cov_static) and what the filter makes
+// of it (docs/estimators.md, "Static and white errors"). The sensors' scale factor, cross-axis
 // and bias errors are the same from one sample to the next: a filter that took them for white
 // noise would average them away on paper and report a sigma they do not have.
-#include "gyroless/estimator/estimator.hpp"
-#include "test_support.hpp"
+#include "coning_flight.hpp"
 
 #include <gtest/gtest.h>
 
@@ -97,6 +96,122 @@ TEST(StaticErrors, MlCountsTheBiasShareOfItsVarianceAsStatic) {
   EXPECT_NEAR(e.cov_static(0, 0) / e.cov(0, 0), share, 1e-12);
   o.sensor.bias_sigma_mps2 = 0.0;
   EXPECT_TRUE(estimate_ml(g, exact_sample(g, 0.0, kF0, kW, kAlpha), o, false, &kW).cov_static.isZero(0.0));
+}
+
+// ---- the filter on uncalibrated sensors ------------------------------------------------------
+
+/// The paper's errors (3 % scale, 1 % cross-axis) on sensors that were never calibrated, a
+/// fresh set per flight, estimated by GLS, which knows their distribution.
+test::Sensors uncalibrated() {
+  test::Sensors s;
+  s.errors.scale_sigma = 0.03;
+  s.errors.cross_axis_sigma = 0.01;
+  s.gls = true;
+  return s;
+}
+
+TEST(StaticErrors, TheFilterIsHonestOnUncalibratedSensorsWithGls) {
+  // Every flight has its own static errors, so within a flight the errors are correlated;
+  // across 24 flights e / sigma must still have unit spread. Fused as white noise (cov_static
+  // zeroed), the static errors made the filter's sigma too small: e / sigma RMS 1.8-2.8 on q
+  // and r, 7-11 on p. The spread's standard error here is that of few independent draws per
+  // flight: the band, 0.5-1.25, holds it. The static errors are far above the noise
+  // here and contradict the motion model (their alpha is not the derivative of their rate),
+  // so the filter opens and follows the per-sample estimates, and says so.
+  const test::Flight flight;
+  for (const int clusters : {1, 2}) {
+    Vec6 z2f = Vec6::Zero(), z2s = Vec6::Zero();
+    int n = 0, opened = 0, flown = 0;
+    for (std::uint64_t seed = 900; seed < 924; ++seed) {
+      const test::Flown run = test::fly(flight, clusters, 1000, seed, uncalibrated());
+      flown += static_cast<int>(run.t.size());
+      const auto ff = test::forward(run.per_sample, test::defaults(FilterMode::kForward));
+      for (const FilteredEstimate& f : ff) opened += f.inflation > 1.0;
+      const auto fwd = test::estimates_of(ff);
+      const auto smo = test::estimates_of(test::smoothed(run.per_sample, test::defaults(FilterMode::kSmoother)));
+      n += test::for_each_error(run, fwd, 0.1, 0.5, [&](std::size_t k, const Vec6& e) {
+        z2f += e.cwiseAbs2().cwiseQuotient(fwd[k].cov.diagonal());
+      });
+      test::for_each_error(run, smo, 0.1, 0.5, [&](std::size_t k, const Vec6& e) {
+        z2s += e.cwiseAbs2().cwiseQuotient(smo[k].cov.diagonal());
+      });
+    }
+    const Vec6 fwd_spread = (z2f / n).cwiseSqrt(), smo_spread = (z2s / n).cwiseSqrt();
+    std::printf("%d cluster(s): opened on %.1f %% of the steps; e/sigma RMS forward %.2f %.2f %.2f | %.2f %.2f %.2f, smoother "
+                "%.2f %.2f %.2f | %.2f %.2f %.2f\n",
+                clusters, 100.0 * opened / flown, fwd_spread[0], fwd_spread[1], fwd_spread[2], fwd_spread[3], fwd_spread[4],
+                fwd_spread[5], smo_spread[0], smo_spread[1], smo_spread[2], smo_spread[3], smo_spread[4],
+                smo_spread[5]);
+    // And it says so: opened on more than half of the steps is what the daemon warns about
+    // (pipeline's FilterActivity).
+    EXPECT_GT(opened, flown / 2) << clusters << " clusters";
+    for (int c = 0; c < 6; ++c) {
+      EXPECT_GT(fwd_spread[c], 0.5) << clusters << " clusters, forward, component " << c;
+      EXPECT_LT(fwd_spread[c], 1.25) << clusters << " clusters, forward, component " << c;
+      EXPECT_GT(smo_spread[c], 0.5) << clusters << " clusters, smoother, component " << c;
+      EXPECT_LT(smo_spread[c], 1.25) << clusters << " clusters, smoother, component " << c;
+    }
+  }
+}
+
+TEST(StaticErrors, OnCalibratedSensorsTheFilterStillFiltersAndStaysHonest) {
+  // After calibration GLS assumes the fit's residual uncertainty (calibration_file.cpp,
+  // residual_uncertainty): here 1e-4 scale and cross-axis. The static part is then small
+  // against the noise: the filter keeps its gain on alpha (the 0.55), never makes a
+  // rate worse than per-sample (p's static error is the floor it cannot filter: 0.86-0.88
+  // there), opens rarely, and its sigma is honest. Fused as white noise (cov_static zeroed),
+  // p's e / sigma was 1.27-1.45 here.
+  test::Sensors sensors;
+  sensors.errors.scale_sigma = 1e-4;
+  sensors.errors.cross_axis_sigma = 1e-4;
+  sensors.gls = true;
+  const test::Flight flight;
+  for (const int clusters : {1, 2}) {
+    int opened = 0, flown = 0, n = 0;
+    Vec6 worst = Vec6::Zero(), z2 = Vec6::Zero();
+    for (std::uint64_t seed = 900; seed < 912; ++seed) {
+      const test::Flown run = test::fly(flight, clusters, 1000, seed, sensors);
+      flown += static_cast<int>(run.t.size());
+      const auto ff = test::forward(run.per_sample, test::defaults(FilterMode::kForward));
+      for (const FilteredEstimate& f : ff) opened += f.inflation > 1.0;
+      const auto fwd = test::estimates_of(ff);
+      worst = worst.cwiseMax(
+          test::rms(run, fwd, 0.1, 0.5).cwiseQuotient(test::rms(run, run.per_sample, 0.1, 0.5)));
+      n += test::for_each_error(run, fwd, 0.1, 0.5, [&](std::size_t k, const Vec6& e) {
+        z2 += e.cwiseAbs2().cwiseQuotient(fwd[k].cov.diagonal());
+      });
+    }
+    const Vec6 spread = (z2 / n).cwiseSqrt();
+    std::printf("%d cluster(s): opened on %.1f %% of the steps; worst forward / per-sample %.2f %.2f "
+                "%.2f | %.2f %.2f %.2f; e/sigma RMS %.2f %.2f %.2f | %.2f %.2f %.2f\n",
+                clusters, 100.0 * opened / flown, worst[0], worst[1], worst[2], worst[3], worst[4],
+                worst[5], spread[0], spread[1], spread[2], spread[3], spread[4], spread[5]);
+    EXPECT_LT(opened, flown / 20) << clusters << " clusters";
+    for (int c = 0; c < 6; ++c) {
+      EXPECT_LT(worst[c], c < 3 ? 1.0 : 0.55) << clusters << " clusters, component " << c;
+      EXPECT_GT(spread[c], 0.5) << clusters << " clusters, component " << c;
+      EXPECT_LT(spread[c], 1.25) << clusters << " clusters, component " << c;
+    }
+  }
+}
+
+TEST(StaticErrors, TheRollAngleCarriesTheStaticRateErrorIntoItsSigma) {
+  // A static error of p integrates into the roll angle coherently, growing like t, not like
+  // sqrt(t). Over 2 s of flight on uncalibrated sensors, the roll angle's error (0.3-2.2 rad)
+  // stays within 3 sigma on every flight; taken for white noise, sigma was 0.02 rad.
+  test::Flight flight;
+  flight.modes[0].amplitude_radps = 1.0;
+  flight.modes[1].amplitude_radps = 0.5;
+  const std::size_t n = 4000;
+  for (std::uint64_t seed = 70; seed < 78; ++seed) {
+    const test::Flown run = test::fly(flight, 1, n, seed, uncalibrated());
+    const auto fwd = test::forward(run.per_sample, test::defaults(FilterMode::kForward));
+    const double t = run.t.back();
+    const double err = fwd.back().roll_rad - flight.roll(t);
+    std::printf("seed %llu: roll error %.4f rad, sigma %.4f rad\n", static_cast<unsigned long long>(seed),
+                err, fwd.back().roll_sigma_rad);
+    EXPECT_LT(std::abs(err), 3.0 * fwd.back().roll_sigma_rad) << "seed " << seed;
+  }
 }
 
 }  // namespace

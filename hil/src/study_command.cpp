@@ -388,9 +388,9 @@ int run_study(const StudyOptions& o) {
         md += fmt::format("{} `{}`", k ? "," : "", o.filters[k]);
       md += " on the same flights (rows and curves named after the mode; `off` is the "
             "per-sample estimate). On the paper's errors the sensors are uncalibrated: the "
-            "filter cannot average their static errors away and can be less accurate than "
-            "per-sample there (docs/estimators.md, section 7); the noise and ADC rows of the "
-            "breakdown show what it adds on white errors.\n\n";
+            "filter cannot average their static errors away, so it follows the per-sample "
+            "estimates there and gains nothing (docs/estimators.md, section 7); the noise and "
+            "ADC rows of the breakdown show what it adds on white errors.\n\n";
     }
     if (!mc.empty()) {
       md += "## Mean absolute error by cluster count (paper errors)\n\n" +

@@ -111,10 +111,14 @@ class RateFilter {
     Vec3 q{Vec3::Zero()};
     StateVec x{StateVec::Zero()};
     StateMat p{StateMat::Zero()};
+    Mat6 cov_static{Mat6::Zero()};  // the fused estimate's static part (added to the output's)
+    double roll_static_sigma{0.0};  // the roll angle's share of the static errors (added)
   };
   /// The last fused step (valid after an update() that fused): its x and p are the state
   /// and covariance, copied here only for whoever asks (the smoother), not on every update.
-  Step last_step() const noexcept { return Step{step_.t, step_.reset, step_.dt, step_.q, x_, p_}; }
+  Step last_step() const noexcept {
+    return Step{step_.t, step_.reset, step_.dt, step_.q, x_, p_, static_, roll_static_sigma_};
+  }
   bool last_fused() const noexcept { return fused_; }
 
   /// The transition over dt and its process noise (white crackle of density q, or q[a] on body
@@ -124,7 +128,9 @@ class RateFilter {
   static StateMat process_noise(double dt, const Vec3& q) noexcept;
 
  private:
-  void start(const Estimate& m, bool keep_roll) noexcept;
+  void start(const Vec6& z, const Mat6& r, double t, bool keep_roll) noexcept;
+  /// The fused estimate's static part (its w's sign as fused) and the roll angle's share.
+  void take_static(const Estimate& m, bool flipped, double dt) noexcept;
   FilteredEstimate output(const Estimate& m, std::uint32_t extra_flags, double inflation) const noexcept;
 
   FilterOptions options_;
@@ -135,6 +141,8 @@ class RateFilter {
   double t_{0.0};
   StateVec x_{StateVec::Zero()};
   StateMat p_{StateMat::Zero()};
+  Mat6 static_{Mat6::Zero()};       // the last fused estimate's static part
+  double roll_static_sigma_{0.0};   // its integral into the roll angle, sum of sigma dt
   struct StepInfo {
     double t{0.0};
     bool reset{false};
