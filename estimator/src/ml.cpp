@@ -417,6 +417,8 @@ struct Reduced {
   Mat15 n;    // information of x, upper triangle only
   Mat3 aa_inv;  // (N_uu^-1)_(alpha alpha): alpha's covariance at fixed v
   Mat69 x_uv; // N_uu^-1 N_uv
+  Eigen::Matrix<double, 12, 3> xf_t;  // (N_ff^-1 N_f,rest)^T: b1 = b_rest - xf_t b_f
+  Eigen::Matrix<double, 9, 3> xa_t;   // (N_aa^-1 N_av)^T: b_S = b1_v - xa_t b1_alpha
   Eigen::Matrix<double, 6, 1> x_u;  // N_uu^-1 b_u
   Mat9 s;     // Schur complement on v = (s, c)
   Vec9 b;     // b_S
@@ -492,6 +494,8 @@ void reduce(const Design& d, const Weights& wt, Reduced& red, bool check_determi
   // Back-substitution maps for the profiled u(v) = x_u - x_uv v:
   //   alpha = ba - xa v,  f0 = bf - xf (alpha, v).
   red.x_uv.bottomRows<3>() = xa_t.transpose();
+  red.xf_t = xf_t;
+  red.xa_t = xa_t;
   red.x_u.tail<3>() = ba;
   red.x_uv.topRows<3>() =
       xf_t.bottomRows<9>().transpose() - xf_t.topRows<3>().transpose().lazyProduct(xa_t.transpose());
@@ -674,46 +678,50 @@ Mat6 reduced_covariance(const Reduced& red, const WSolution& sol) noexcept {
 }
 
 /// The part of the GLS (w, alpha) covariance that the sensors' static errors make. Linearised
-/// at the solution, the estimate of theta = (f0, alpha, w) is theta = M J^T W y, with J = H D
-/// the Jacobian of the predictions (D = diag(I6, G), G = dv/dw), W the weights and
-/// M = (J^T W J)^-1. Under the sensor model C = W^-1 its covariance is M; the share of it
-/// that the uncorrelated variance u I of C makes is u M (J^T W^2 J) M, and the rest,
-///   cov_static = M - u M (J^T W^2 J) M  (= M J^T W C_static W J M),
-/// is what the static errors make. J^T W J and J^T W^2 J are the fit's normal matrices
-/// (accumulate()) of the weights W and u W^2, taken through D. Zero where M is not finite.
-Mat6 gls_static_covariance(const Design& d, const Weights& wt, const Vec3& w_lin, double u) noexcept {
+/// at the solution, the estimate is linear in the fit's right-hand side b = H^T W y through
+/// the elimination of reduce() and the Gauss-Newton step of solve_rate():
+///   b1 = b_rest - xf_t b_f,  b_S = b1_v - xa_t b1_alpha,  ba = aa_inv b1_alpha,
+///   dw = cov_ww G^T db_S,  dalpha = dba - xa G dw,
+/// so (dw, dalpha) = A db with A (6 x 15) from those maps. Under the sensor model C = W^-1,
+/// A (H^T W H) A^T is the estimate's covariance; the share of it that the uncorrelated
+/// variance u I of C makes is A (H^T u W^2 H) A^T (one more normal matrix, of the weights
+/// u W^2), and the rest,
+///   cov_static = cov - A (H^T u W^2 H) A^T  (= A H^T W C_static W H A^T),
+/// is what the static errors make. (Equal, to 1e-12 of itself, to forming the 9 x 9
+/// information of (f0, alpha, w) and its sandwich, at a fraction of the cost.) Zero where it
+/// is not finite.
+Mat6 gls_static_covariance(const Design& d, const Weights& wt, const Reduced& red, const Mat6& cov,
+                                const Vec3& w_lin, double u) noexcept {
   Weights w2;
   for (std::size_t i = 0; i < kLanes; ++i) {
-    Mat3 m;
-    m << wt.e[0][i], wt.e[3][i], wt.e[4][i], wt.e[3][i], wt.e[1][i], wt.e[5][i], wt.e[4][i],
-        wt.e[5][i], wt.e[2][i];
-    const Mat3 m2 = u * (m * m);
-    for (int a = 0; a < 3; ++a)
-      for (int b = a; b < 3; ++b) w2.e[static_cast<std::size_t>(sym6(a, b))][i] = m2(a, b);
+    const double a00 = wt.e[0][i], a11 = wt.e[1][i], a22 = wt.e[2][i];
+    const double a01 = wt.e[3][i], a02 = wt.e[4][i], a12 = wt.e[5][i];
+    w2.e[0][i] = u * (a00 * a00 + a01 * a01 + a02 * a02);
+    w2.e[1][i] = u * (a01 * a01 + a11 * a11 + a12 * a12);
+    w2.e[2][i] = u * (a02 * a02 + a12 * a12 + a22 * a22);
+    w2.e[3][i] = u * (a00 * a01 + a01 * a11 + a02 * a12);
+    w2.e[4][i] = u * (a00 * a02 + a01 * a12 + a02 * a22);
+    w2.e[5][i] = u * (a01 * a02 + a11 * a12 + a12 * a22);
   }
-  Mat15 n, nu;
+  Mat15 nu;
   Vec15 unused;
-  accumulate(d, wt, n, unused);
   accumulate(d, w2, nu, unused);
-  n.triangularView<Eigen::StrictlyLower>() = n.transpose();
   nu.triangularView<Eigen::StrictlyLower>() = nu.transpose();
-  Eigen::Matrix<double, 15, 9> dm = Eigen::Matrix<double, 15, 9>::Zero();
-  dm.topLeftCorner<6, 6>().setIdentity();
-  dm.bottomRightCorner<9, 3>() = times_jacobian(Mat9::Identity(), w_lin);
-  const Mat9 nt = dm.transpose() * n * dm;
-  const Mat9 ut = dm.transpose() * nu * dm;
-  // theta's entries differ by orders of magnitude (m/s^2, rad/s^2, rad/s): solved scaled.
-  const Vec9 sc = nt.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
-  const Eigen::LDLT<Mat9> ldlt(sc.asDiagonal() * nt * sc.asDiagonal());
-  if (ldlt.info() != Eigen::Success) return Mat6::Zero();
-  const Mat9 m = sc.asDiagonal() * ldlt.solve(Mat9::Identity()) * sc.asDiagonal();
-  Mat69 e;  // M's rows of (w, alpha)
-  e.topRows<3>() = m.middleRows<3>(6);
-  e.bottomRows<3>() = m.middleRows<3>(3);
-  Mat6 all;
-  all.leftCols<3>() = e.middleCols<3>(6);
-  all.rightCols<3>() = e.middleCols<3>(3);
-  Mat6 out = all - e * ut * e.transpose();
+  // L_S (9 x 15) and L_a (3 x 15): b_S = L_S b, ba = L_a b; b = (b_f, b_alpha, b_v).
+  Eigen::Matrix<double, 9, 15> ls = Eigen::Matrix<double, 9, 15>::Zero();
+  ls.leftCols<3>() = red.xa_t * red.xf_t.topRows<3>() - red.xf_t.bottomRows<9>();
+  ls.middleCols<3>(3) = -red.xa_t;
+  ls.rightCols<9>().setIdentity();
+  Eigen::Matrix<double, 6, 15> a;
+  const Mat3 cov_ww = cov.topLeftCorner<3, 3>();
+  a.topRows<3>() = cov_ww * jacobian_transpose_times(ls, w_lin);
+  const Mat3 xg = jacobian_transpose_times(red.xa_t, w_lin).transpose();  // xa G
+  a.bottomRows<3>().leftCols<3>() = -red.aa_inv * red.xf_t.topRows<3>();
+  a.bottomRows<3>().middleCols<3>(3) = red.aa_inv;
+  a.bottomRows<3>().rightCols<9>().setZero();
+  a.bottomRows<3>() -= xg * a.topRows<3>();
+  const Eigen::Matrix<double, 6, 15> an = a * nu;
+  Mat6 out = cov - an * a.transpose();
   out = 0.5 * (out + out.transpose());
   return out.allFinite() ? out : Mat6::Zero();
 }
@@ -821,7 +829,8 @@ Estimate detail::estimate_ml_masked(const ClusterGeometry& g, const ClusterSampl
   // ML's weights are isotropic, so its static part is the bias's share of the white variance.
   const double uncorrelated = o.sensor.uncorrelated_variance();
   if (error_aware) {
-    e.cov_static = gls_static_covariance(d, wt, sol.w_lin, uncorrelated);
+    e.cov_static = gls_static_covariance(d, wt, red, e.cov, sol.w_lin, uncorrelated);
+
   } else if (o.sensor.white_variance() > uncorrelated) {
     e.cov_static = e.cov * (1.0 - uncorrelated / o.sensor.white_variance());
   }
