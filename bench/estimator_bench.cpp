@@ -37,6 +37,8 @@ std::vector<ClusterSample> make_samples(const ClusterGeometry& g, std::size_t n,
 
 // range(1) = 1: FDIR on (the daemon's default, docs/estimators.md "Sensor faults"), healthy
 // data: the cost of detection alone, as a ratio to the same method with range(1) = 0.
+// range(2) = 1: with the static part of the covariance the filter needs (the daemon computes
+// it when [filter] is on; docs/estimators.md §7), as a ratio to range(2) = 0.
 void BM_Estimator(benchmark::State& state) {
   const auto method = static_cast<Method>(state.range(0));
   const bool fdir = state.range(1) != 0;
@@ -46,6 +48,7 @@ void BM_Estimator(benchmark::State& state) {
   const auto samples = make_samples(g, 4096, dt);
   EstimatorOptions o;
   o.fdir.enabled = fdir;
+  o.static_covariance = state.range(2) != 0;
   auto est = make_estimator(method, g, o);
   std::size_t i = 0;
   const Vec3 hint(94, 0, 0);
@@ -54,17 +57,20 @@ void BM_Estimator(benchmark::State& state) {
     benchmark::DoNotOptimize(e);
     i = (i + 1) % samples.size();
   }
-  state.SetLabel(std::string(to_string(method)) + (fdir ? "+fdir" : ""));
+  state.SetLabel(std::string(to_string(method)) + (fdir ? "+fdir" : "") +
+                 (o.static_covariance ? "+static" : ""));
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
 }
 BENCHMARK(BM_Estimator)
-    ->Args({static_cast<int>(Method::kFixedOnly), 0})
-    ->Args({static_cast<int>(Method::kMerhav), 0})
-    ->Args({static_cast<int>(Method::kClosedForm), 0})
-    ->Args({static_cast<int>(Method::kML), 0})
-    ->Args({static_cast<int>(Method::kML), 1})
-    ->Args({static_cast<int>(Method::kGLS), 0})
-    ->Args({static_cast<int>(Method::kGLS), 1});
+    ->Args({static_cast<int>(Method::kFixedOnly), 0, 0})
+    ->Args({static_cast<int>(Method::kMerhav), 0, 0})
+    ->Args({static_cast<int>(Method::kClosedForm), 0, 0})
+    ->Args({static_cast<int>(Method::kML), 0, 0})
+    ->Args({static_cast<int>(Method::kML), 1, 0})
+    ->Args({static_cast<int>(Method::kGLS), 0, 0})
+    ->Args({static_cast<int>(Method::kGLS), 1, 0})
+    ->Args({static_cast<int>(Method::kGLS), 0, 1})
+    ->Args({static_cast<int>(Method::kGLS), 1, 1});
 
 void BM_Fusion(benchmark::State& state) {
   const auto m = static_cast<std::size_t>(state.range(0));
@@ -74,6 +80,7 @@ void BM_Fusion(benchmark::State& state) {
   std::mt19937_64 rng(7);
   std::normal_distribution<double> noise(0.0, 0.49);
   EstimatorOptions o;
+  o.static_covariance = state.range(2) != 0;
   std::vector<Estimate> est(m);
   for (std::size_t k = 0; k < m; ++k) {
     ClusterSample s;
@@ -88,13 +95,15 @@ void BM_Fusion(benchmark::State& state) {
     Estimate f = fuser.fuse(est, {}, static_cast<int>(m));
     benchmark::DoNotOptimize(f);
   }
-  state.SetLabel(to_string(fm));
+  state.SetLabel(std::string(to_string(fm)) + (o.static_covariance ? "+static" : ""));
   // items = cluster estimates fused
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations() * static_cast<std::int64_t>(m)));
 }
+// range(2) = 1: the estimates carry their static part, which is then fused too.
 BENCHMARK(BM_Fusion)->ArgsProduct({{1, 10, 100, 500},
                                    {static_cast<int>(FusionMethod::kMean),
-                                    static_cast<int>(FusionMethod::kInformation)}});
+                                    static_cast<int>(FusionMethod::kInformation)},
+                                   {0, 1}});
 
 // The forward motion-model filter (docs/estimators.md, "Filter"), per sample set: one update
 // per fused estimate whatever the cluster count. Compare with BM_Estimator's GLS (one
@@ -102,9 +111,11 @@ BENCHMARK(BM_Fusion)->ArgsProduct({{1, 10, 100, 500},
 void BM_ForwardFilter(benchmark::State& state) {
   const ClusterGeometry g;
   const auto samples = make_samples(g, 4096, 1.0 / 2000.0);
-  const EstimatorOptions o;
+  EstimatorOptions o;
+  o.static_covariance = state.range(0) != 0;
   std::vector<Estimate> in;
-  for (const ClusterSample& s : samples) in.push_back(estimate_ml(g, s, o, true, nullptr));
+  auto est = make_estimator(Method::kGLS, g, o);
+  for (const ClusterSample& s : samples) in.push_back(est->update(s, nullptr));
   FilterOptions f;
   f.mode = FilterMode::kForward;
   RateFilter filter(f);
@@ -128,7 +139,9 @@ void BM_ForwardFilter(benchmark::State& state) {
   state.counters["opened"] = benchmark::Counter(static_cast<double>(opened) /
                                                 static_cast<double>(std::max<std::int64_t>(1, state.iterations())));
 }
-BENCHMARK(BM_ForwardFilter);
+// range(0) = 1: the estimates carry their static part (what the daemon gives the filter), so
+// the filter fuses their white part; 0: they do not, and it fuses their whole covariance.
+BENCHMARK(BM_ForwardFilter)->Arg(0)->Arg(1);
 
 }  // namespace
 

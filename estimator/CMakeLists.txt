@@ -10,6 +10,7 @@ add_library(gyroless_estimator
   src/fusion.cpp
   src/filter.cpp
   src/smoother.cpp
+  src/static_share.cpp
 )
 add_library(gyroless::estimator ALIAS gyroless_estimator)
 target_include_directories(gyroless_estimator PUBLIC

@@ -15,6 +15,7 @@
 // latched out after latch_after isolations. Stuck outputs are caught apart from the residuals.
 #include "fdir_tests.hpp"
 #include "internal.hpp"
+#include "static_share.hpp"
 
 #include "gyroless/core/chi2.hpp"
 
@@ -42,7 +43,7 @@ namespace detail {
 class FdirEstimator final : public ClusterEstimator {
  public:
   FdirEstimator(Method m, const ClusterGeometry& g, const EstimatorOptions& o)
-      : method_(m), g_(g), o_(o), error_aware_(m == Method::kGLS) {
+      : method_(m), g_(g), o_(o), error_aware_(m == Method::kGLS), share_(o.static_refresh_samples) {
     const FdirOptions& f = o.fdir;
     // false_alarm 0: no outlier tests (status bits and stuck outputs only).
     const auto threshold = [&f](int k) {
@@ -61,6 +62,7 @@ class FdirEstimator final : public ClusterEstimator {
   Method method() const noexcept override { return method_; }
   void reset() noexcept override {
     have_prior_ = false;
+    share_.reset();
     any_status_out_ = false;
     any_history_ = false;
     for (Sensor& s : sensors_) s = Sensor{};
@@ -80,14 +82,24 @@ class FdirEstimator final : public ClusterEstimator {
     req.hint = hint;
     req.prior = use_prior ? &prior_ : nullptr;
     req.excluded = kept_out() | s.excluded_channels;
+    // GLS's static part: carried from a recent exact one where it may be (static_share.hpp).
+    const auto static_slot = [&](std::uint32_t excluded) {
+      return o_.static_covariance && use_prior
+                 ? share_.find(s.t, s.phase_rad, excluded & kAllChannels, prior_.tail<3>(),
+                               prior_.segment<3>(3))
+                 : -1;
+    };
+    int slot = static_slot(req.excluded);
+    req.static_exact = slot < 0;
     // A masked fit starts from a recent fit's rate (the direct start uses every sensor).
     Vec3 start = Vec3::Zero();
     if (req.excluded != 0) {
       if (have_prior_ && age > 0.0 && age <= kPriorMaxAge) {
         start = prior_.tail<3>();
       } else {
-        start = estimate_ml_masked(g_, s, o_, error_aware_, MlRequest{hint, req.prior, 0, nullptr},
-                                   nullptr, nullptr).w;
+        MlRequest direct{hint, req.prior, 0, nullptr};
+        direct.static_exact = false;  // only its rate is wanted
+        start = estimate_ml_masked(g_, s, o_, error_aware_, direct, nullptr, nullptr).w;
       }
       req.start = &start;
     }
@@ -109,6 +121,8 @@ class FdirEstimator final : public ClusterEstimator {
           again.excluded = mask | (c.axes << (3 * c.sensor));
           const Vec3 w0 = e.w;
           again.start = &w0;
+          const int again_slot = static_slot(again.excluded);
+          again.static_exact = again_slot < 0;
           FitInfo info2;
           Vec9 fitted2;
           const Estimate e2 = estimate_ml_masked(g_, s, o_, error_aware_, again, &fitted2, &info2);
@@ -118,6 +132,7 @@ class FdirEstimator final : public ClusterEstimator {
             info = info2;
             fitted = fitted2;
             mask = again.excluded;
+            slot = again_slot;
             failed |= 1u << c.sensor;
             candidate_axes_[static_cast<std::size_t>(c.sensor)] = c.axes;
             candidate_stat_[static_cast<std::size_t>(c.sensor)] = c.statistic;
@@ -126,6 +141,7 @@ class FdirEstimator final : public ClusterEstimator {
         }
       }
     }
+    if (o_.static_covariance && error_aware_) share_.finish(slot, s.phase_rad, e);
     have_prior_ = e.usable();
     if (have_prior_) {
       prior_ = fitted;
@@ -311,6 +327,7 @@ class FdirEstimator final : public ClusterEstimator {
   std::array<std::uint32_t, kSensors> candidate_axes_{};
   std::array<double, kSensors> candidate_stat_{};
   Vec9 prior_{Vec9::Zero()};
+  StaticShare share_;
   double prior_t_{0.0};
   bool have_prior_{false};
   bool any_status_out_{false};  // some sensor excluded by the last frame's status

@@ -172,19 +172,29 @@ Estimate Fuser::fuse(std::span<const Estimate> estimates, std::span<bool> reject
   out.alpha = x.tail<3>();
   out.cov = cov;
   // The static part: the clusters' static errors are independent of each other, so it is
-  // sum_k T_k S_k T_k^T with the weight T_k the fusion gives cluster k (cov I_k; 1/m for
-  // the mean).
+  // sum_k T_k S_k T_k^T with the weight T_k the fusion gives cluster k: 1/m for the mean,
+  // cov I_k for information fusion, i.e. cov (sum_k I_k S_k I_k) cov; one cluster's is its own.
   out.cov_static.setZero();
+  bool any_static = false;
   for (int i = 0; i < m; ++i) {
     const auto ui = static_cast<std::size_t>(i);
     if (index_[ui] < 0) continue;
     const Mat6& sk = estimates[static_cast<std::size_t>(index_[ui])].cov_static;
     if (sk.isZero(0.0)) continue;
-    if (options_.method == FusionMethod::kMean) {
-      out.cov_static += sk / (static_cast<double>(m) * m);
+    any_static = true;
+    if (used == 1 || options_.method == FusionMethod::kMean) {
+      out.cov_static += sk;
     } else {
-      const Mat6 t = cov * info_[ui];
-      out.cov_static.noalias() += t * sk * t.transpose();
+      const Mat6 is = info_[ui] * sk;
+      out.cov_static.noalias() += is * info_[ui];
+    }
+  }
+  if (any_static && used > 1) {
+    if (options_.method == FusionMethod::kMean) {
+      out.cov_static /= static_cast<double>(used) * used;
+    } else {
+      const Mat6 cm = cov * out.cov_static;
+      out.cov_static.noalias() = cm * cov;
     }
   }
   out.clusters = used;

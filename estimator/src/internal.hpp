@@ -203,6 +203,9 @@ struct MlRequest {
   /// Starting rate for Newton; null: this sample's direct (unweighted, all-sensor) solution,
   /// which a faulty sensor would spoil, so a masked fit is given a recent fit's rate.
   const Vec3* start{nullptr};
+  /// With EstimatorOptions::static_covariance: compute GLS's static part exactly (false: the
+  /// caller carries it over, static_share.hpp, and cov_static is left zero).
+  bool static_exact{true};
 };
 
 /// What a fit leaves for fault detection (fdir.cpp).

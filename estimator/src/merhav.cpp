@@ -9,6 +9,7 @@
 // bias cancels exactly. The estimate belongs to the cos^2-weighted mean time of the window.
 // alpha is the window mean of vee(M) from the fixed sensors (eqs 44-46).
 #include "internal.hpp"
+#include "static_share.hpp"
 
 #include <algorithm>
 
@@ -195,15 +196,28 @@ class StatelessEstimator final : public ClusterEstimator {
 /// sample) falls back to the two-pass form.
 class GlsEstimator final : public ClusterEstimator {
  public:
-  GlsEstimator(const ClusterGeometry& g, const EstimatorOptions& o) : g_(g), o_(o) {}
+  GlsEstimator(const ClusterGeometry& g, const EstimatorOptions& o)
+      : g_(g), o_(o), share_(o.static_refresh_samples) {}
   Method method() const noexcept override { return Method::kGLS; }
-  void reset() noexcept override { have_prior_ = false; }
+  void reset() noexcept override {
+    have_prior_ = false;
+    share_.reset();
+  }
   Estimate update(const ClusterSample& s, const Vec3* hint) noexcept override {
     const double age = s.t - prior_t_;
     const bool use = have_prior_ && age > 0.0 && age <= kPriorMaxAge;
+    detail::MlRequest req;
+    req.hint = hint;
+    req.prior = use ? &prior_ : nullptr;
+    // The static part: carried from a recent exact one where it may be (static_share.hpp).
+    const int slot = o_.static_covariance && use
+                         ? share_.find(s.t, s.phase_rad, s.excluded_channels & detail::kAllChannels,
+                                       prior_.tail<3>(), prior_.segment<3>(3))
+                         : -1;
+    req.static_exact = slot < 0;
     detail::Vec9 fitted;
-    const Estimate e =
-        detail::estimate_ml_with_prior(g_, s, o_, true, hint, use ? &prior_ : nullptr, &fitted);
+    Estimate e = detail::estimate_ml_masked(g_, s, o_, true, req, &fitted, nullptr);
+    if (o_.static_covariance) share_.finish(slot, s.phase_rad, e);
     have_prior_ = e.usable();
     if (have_prior_) {
       prior_ = fitted;
@@ -216,6 +230,7 @@ class GlsEstimator final : public ClusterEstimator {
   static constexpr double kPriorMaxAge = 0.005;  // s: 10 samples at 2 kHz
   ClusterGeometry g_;
   EstimatorOptions o_;
+  detail::StaticShare share_;
   detail::Vec9 prior_{detail::Vec9::Zero()};
   double prior_t_{0.0};
   bool have_prior_{false};

@@ -720,8 +720,10 @@ Mat6 gls_static_covariance(const Design& d, const Weights& wt, const Reduced& re
   a.bottomRows<3>().middleCols<3>(3) = red.aa_inv;
   a.bottomRows<3>().rightCols<9>().setZero();
   a.bottomRows<3>() -= xg * a.topRows<3>();
-  const Eigen::Matrix<double, 6, 15> an = a * nu;
-  Mat6 out = cov - an * a.transpose();
+  // Coefficient-based products: at these sizes Eigen's blocked GEMM path costs twice the
+  // arithmetic in packing.
+  const Eigen::Matrix<double, 6, 15> an = a.lazyProduct(nu);
+  Mat6 out = cov - an.lazyProduct(a.transpose());
   out = 0.5 * (out + out.transpose());
   return out.allFinite() ? out : Mat6::Zero();
 }
@@ -826,13 +828,16 @@ Estimate detail::estimate_ml_masked(const ClusterGeometry& g, const ClusterSampl
   if (!e.cov.allFinite() || !e.w.allFinite() || !e.alpha.allFinite()) {
     return detail::invalid_estimate(s.t, flags | kFlagIllConditioned | kFlagNoRate);
   }
-  // ML's weights are isotropic, so its static part is the bias's share of the white variance.
-  const double uncorrelated = o.sensor.uncorrelated_variance();
-  if (error_aware) {
-    e.cov_static = gls_static_covariance(d, wt, red, e.cov, sol.w_lin, uncorrelated);
-
-  } else if (o.sensor.white_variance() > uncorrelated) {
-    e.cov_static = e.cov * (1.0 - uncorrelated / o.sensor.white_variance());
+  if (o.static_covariance) {
+    // ML's weights are isotropic, so its static part is the bias's share of the white variance.
+    const double uncorrelated = o.sensor.uncorrelated_variance();
+    if (error_aware) {
+      if (req.static_exact) {
+        e.cov_static = gls_static_covariance(d, wt, red, e.cov, sol.w_lin, uncorrelated);
+      }
+    } else if (o.sensor.white_variance() > uncorrelated) {
+      e.cov_static = e.cov * (1.0 - uncorrelated / o.sensor.white_variance());
+    }
   }
   const double llr = 0.5 * (cost.minus - cost.plus);
   if (!(llr >= o.sign_llr_threshold) && e.w.squaredNorm() > e.cov.topLeftCorner<3, 3>().trace()) {

@@ -15,6 +15,7 @@
 #include <array>
 #include <cmath>
 #include <complex>
+#include <memory>
 #include <cstdlib>
 #include <numbers>
 #include <random>
@@ -87,16 +88,23 @@ struct Flown {
 struct Sensors {
   SensorUncertainty errors{kNoise, 0.0, 0.0, 0.0, 0.0};
   bool gls{false};  // the error-aware estimator, which assumes `errors`
+  /// GLS: its static part exact on one sample in this many per phase (1: every sample).
+  int static_refresh_samples{EstimatorOptions{}.static_refresh_samples};
 };
 
 /// Per-sample ML of `clusters` independent clusters (same motion, their own f0 and noise),
-/// information-fused, samples k = 0 .. n-1 at kRate.
+/// information-fused, samples k = 0 .. n-1 at kRate. Each cluster has its own streaming
+/// estimator (make_estimator), as in the daemon, with the static part the filter needs.
 inline Flown fly(const Flight& flight, int clusters, std::size_t n, std::uint64_t seed,
                  const Sensors& sensors = Sensors{}) {
   const ClusterGeometry g;
   EstimatorOptions o;
   o.sensor = sensors.errors;
   o.sensor.noise_mps2 = kNoise;
+  o.static_covariance = true;
+  o.static_refresh_samples = sensors.static_refresh_samples;
+  std::vector<std::unique_ptr<ClusterEstimator>> estimators;
+  for (int c = 0; c < clusters; ++c) estimators.push_back(make_estimator(sensors.gls ? Method::kGLS : Method::kML, g, o));
   std::mt19937_64 rng(seed);
   std::mt19937_64 static_rng(seed ^ 0x5eed5eedULL);
   std::vector<StaticErrors> statics;
@@ -116,7 +124,7 @@ inline Flown fly(const Flight& flight, int clusters, std::size_t n, std::uint64_
       ClusterSample s = test::exact_sample(g, t, Vec3(5.0 * c, -9.81, 30.0), w, alpha);
       if (with_static) s.y = statics[static_cast<std::size_t>(c)].apply(s.y);
       test::add_white_noise(s.y, rng, kNoise);
-      per[static_cast<std::size_t>(c)] = estimate_ml(g, s, o, sensors.gls, k > 0 ? &hint : nullptr);
+      per[static_cast<std::size_t>(c)] = estimators[static_cast<std::size_t>(c)]->update(s, k > 0 ? &hint : nullptr);
     }
     const Estimate e = clusters == 1 ? per[0]
                                      : fuser.fuse(per, std::span<bool>(rejected, static_cast<std::size_t>(clusters)), clusters);

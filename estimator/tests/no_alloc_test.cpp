@@ -7,35 +7,41 @@
 
 #include <gtest/gtest.h>
 
+#include <utility>
+
 #include "counting_allocator.hpp"  // core/tests: counts every operator new
 
 namespace gyroless {
 namespace {
 
 TEST(NoAllocation, EstimatorsAndFusionDoNotAllocatePerSample) {
+  // With and without the static part of the covariance (what the filter asks for).
   ClusterGeometry g;
-  const EstimatorOptions o;
-  std::mt19937_64 rng(3);
-  std::vector<ClusterSample> samples;
-  for (int k = 0; k < 64; ++k) {
-    samples.push_back(test::exact_sample(g, k / 16000.0, Vec3(0, 0, -9.8), Vec3(90, 2, 1),
-                                         Vec3(1, 2, 3)));
-    test::add_white_noise(samples.back().y, rng, 0.5);
-  }
-  for (const Method m : {Method::kFixedOnly, Method::kMerhav, Method::kClosedForm, Method::kML,
-                         Method::kGLS}) {
-    auto est = make_estimator(m, g, o);  // construction may allocate
-    Fuser fuser(8, {});
-    std::vector<Estimate> out(8);
-    std::array<bool, 8> rejected{};
-    const long before = ::gyroless::test::allocation_count();
-    for (const ClusterSample& s : samples) {
-      const Vec3 hint(90, 0, 0);
-      for (Estimate& e : out) e = est->update(s, &hint);
-      const Estimate f = fuser.fuse(out, rejected, 8);
-      ASSERT_TRUE(f.w.allFinite());
+  for (const bool with_static : {false, true}) {
+    EstimatorOptions o;
+    o.static_covariance = with_static;
+    std::mt19937_64 rng(3);
+    std::vector<ClusterSample> samples;
+    for (int k = 0; k < 64; ++k) {
+      samples.push_back(test::exact_sample(g, k / 16000.0, Vec3(0, 0, -9.8), Vec3(90, 2, 1),
+                                           Vec3(1, 2, 3)));
+      test::add_white_noise(samples.back().y, rng, 0.5);
     }
-    EXPECT_EQ(::gyroless::test::allocation_count() - before, 0) << to_string(m);
+    for (const Method m : {Method::kFixedOnly, Method::kMerhav, Method::kClosedForm, Method::kML,
+                           Method::kGLS}) {
+      auto est = make_estimator(m, g, o);  // construction may allocate
+      Fuser fuser(8, {});
+      std::vector<Estimate> out(8);
+      std::array<bool, 8> rejected{};
+      const long before = ::gyroless::test::allocation_count();
+      for (const ClusterSample& s : samples) {
+        const Vec3 hint(90, 0, 0);
+        for (Estimate& e : out) e = est->update(s, &hint);
+        const Estimate f = fuser.fuse(out, rejected, 8);
+        ASSERT_TRUE(f.w.allFinite());
+      }
+      EXPECT_EQ(::gyroless::test::allocation_count() - before, 0) << to_string(m) << " static " << with_static;
+    }
   }
 }
 
@@ -58,7 +64,11 @@ TEST(NoAllocation, FdirDoesNotAllocateWhileItDetectsIsolatesAndReadmits) {
     if (k >= 100 && k < 140) s.y.segment<3>(3 * 4) = samples[99].y.segment<3>(3 * 4);  // V1 stuck
     if (k >= 140 && k < 150) s.excluded_channels = 0b111u << (3 * 5);  // V2 saturated
   }
-  for (const Method m : {Method::kML, Method::kGLS}) {
+  // GLS twice: the second time with the static part (the filter on), exact and carried across
+  // the exclusions.
+  for (const auto& [m, with_static] : {std::pair{Method::kML, false}, std::pair{Method::kGLS, false},
+                                       std::pair{Method::kGLS, true}}) {
+    o.static_covariance = with_static;
     auto est = make_estimator(m, g, o);
     std::size_t events = 0;
     bool isolated = false;

@@ -6,6 +6,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
 namespace gyroless {
 namespace {
 
@@ -38,6 +43,7 @@ TEST(StaticErrors, GlsSplitsItsCovarianceIntoStaticAndUncorrelatedParts) {
   ClusterGeometry g;
   EstimatorOptions o;
   o.sensor.bias_sigma_mps2 = 0.05;
+  o.static_covariance = true;
   std::mt19937_64 rng(2027);
   const int n = 2000;
   const Vec6 white = normalised_spread(
@@ -80,6 +86,7 @@ TEST(StaticErrors, MlCountsTheBiasShareOfItsVarianceAsStatic) {
   o.sensor.scale_sigma = 0.0;
   o.sensor.cross_axis_sigma = 0.0;
   o.sensor.bias_sigma_mps2 = 0.3;
+  o.static_covariance = true;
   std::mt19937_64 rng(31);
   const int n = 2000;
   const Vec6 spread = normalised_spread(
@@ -96,6 +103,75 @@ TEST(StaticErrors, MlCountsTheBiasShareOfItsVarianceAsStatic) {
   EXPECT_NEAR(e.cov_static(0, 0) / e.cov(0, 0), share, 1e-12);
   o.sensor.bias_sigma_mps2 = 0.0;
   EXPECT_TRUE(estimate_ml(g, exact_sample(g, 0.0, kF0, kW, kAlpha), o, false, &kW).cov_static.isZero(0.0));
+}
+
+TEST(StaticErrors, ItIsComputedOnlyWhenAsked) {
+  // Without the filter nothing reads it: it must cost nothing, so it is not computed.
+  ClusterGeometry g;
+  EstimatorOptions o;
+  o.sensor.bias_sigma_mps2 = 0.3;
+  const ClusterSample s = exact_sample(g, 0.0, kF0, kW, kAlpha);
+  for (const Method m : {Method::kML, Method::kGLS}) {
+    EXPECT_TRUE(make_estimator(m, g, o)->update(s, &kW).cov_static.isZero(0.0)) << to_string(m);
+    o.static_covariance = true;
+    EXPECT_FALSE(make_estimator(m, g, o)->update(s, &kW).cov_static.isZero(0.0)) << to_string(m);
+    o.static_covariance = false;
+  }
+}
+
+TEST(StaticErrors, AStreamCarriesTheStaticPartBetweenExactSamples) {
+  // GLS over a stream computes the split exactly on one sample in static_refresh_samples per
+  // vibration phase, or sooner when the state has moved, and carries its white part to the
+  // others (static_share.hpp). Against the exact split on every sample, on uncalibrated sensors
+  // (where the static part is most of the covariance), on the coning flight and on the same
+  // with its spin-up and kick: the carried static diagonal stays within the state test's
+  // tolerance (10 % of the forces' scale) on 95 % of the samples and within twice that
+  // everywhere, and the amortisation does happen: on the steady flight about 1 sample in 16 is
+  // exact (the cost of the split is a sixteenth), with the events fewer than 1 in 8.
+  ClusterGeometry g;
+  EstimatorOptions o;
+  o.sensor.scale_sigma = 0.03;
+  o.sensor.cross_axis_sigma = 0.01;
+  o.static_covariance = true;
+  EstimatorOptions exact_o = o;
+  exact_o.static_refresh_samples = 1;
+  for (const bool events : {false, true}) {
+    test::Flight flight;
+    flight.events = events;
+    auto carried = make_estimator(Method::kGLS, g, o);
+    auto exact = make_estimator(Method::kGLS, g, exact_o);
+    std::mt19937_64 rng(44);
+    const test::StaticErrors errors = test::StaticErrors::draw(rng, o.sensor);
+    std::vector<double> rel;
+    int same = 0;
+    const int n = 1000;
+    for (int k = 0; k < n; ++k) {
+      const double t = k / test::kRate;
+      Vec3 w, alpha;
+      flight.at(t, w, alpha);
+      ClusterSample s = exact_sample(g, t, Vec3(0.0, -9.81, 30.0), w, alpha);
+      s.y = errors.apply(s.y);
+      test::add_white_noise(s.y, rng, o.sensor.noise_mps2);
+      const Estimate a = carried->update(s, &w);
+      const Estimate b = exact->update(s, &w);
+      ASSERT_TRUE(a.usable() && b.usable()) << "sample " << k;
+      ASSERT_EQ(a.w, b.w) << "sample " << k << ": only the static part may differ";
+      ASSERT_EQ(a.cov, b.cov) << "sample " << k << ": only the static part may differ";
+      same += a.cov_static == b.cov_static;
+      double worst = 0.0;
+      for (int c = 0; c < 6; ++c)
+        worst = std::max(worst, std::abs(a.cov_static(c, c) / b.cov_static(c, c) - 1.0));
+      rel.push_back(worst);
+    }
+    std::sort(rel.begin(), rel.end());
+    const double p95 = rel[static_cast<std::size_t>(0.95 * n)], largest = rel.back();
+    std::printf("%s: exact on %d of %d samples; carried static diagonal vs exact: 95 %% within "
+                "%.4f, worst %.4f\n",
+                events ? "spin-up and kick" : "coning", same, n, p95, largest);
+    EXPECT_LT(same, events ? n / 8 : n / 12) << "events " << events;
+    EXPECT_LT(p95, 0.10) << "events " << events;
+    EXPECT_LT(largest, 0.20) << "events " << events;
+  }
 }
 
 // ---- the filter on uncalibrated sensors ------------------------------------------------------

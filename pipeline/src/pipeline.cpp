@@ -49,6 +49,9 @@ Pipeline::Pipeline(const Config& config)
     s.correction = c.correction;
     EstimatorOptions options = config.estimator;
     if (c.calibrated_sensor) options.sensor = *c.calibrated_sensor;
+    // The filter (forward or smoother) fuses only the estimates' white part, so it needs
+    // their static part; without it nothing reads it, and it is not computed.
+    options.static_covariance = config.filter.mode != FilterMode::kOff;
     s.estimator = make_estimator(config.method, c.geometry, options);
     if (!s.estimator) {
       throw std::invalid_argument("gyroless::Pipeline: no estimator for method " +

@@ -109,6 +109,14 @@ struct EstimatorOptions {
   int merhav_window{0};
   /// chi^2/dof above which an ML/GLS fit is flagged kFlagPoorFit.
   double poor_fit_ratio{25.0};
+  /// ML / GLS: compute Estimate::cov_static, the share of the covariance that the sensors'
+  /// static errors make. The filter needs it to tell them from noise; without the filter it is
+  /// not used, so it is off by default and then costs nothing (cov_static stays zero).
+  bool static_covariance{false};
+  /// GLS over a stream (make_estimator): the static part is computed exactly on one sample in
+  /// this many at each vibration phase, and carried to the others in proportion to their own
+  /// covariance (docs/estimators.md §7, "Static and white errors"). 1: exact on every sample.
+  int static_refresh_samples{16};
   FdirOptions fdir;
 };
 

@@ -1,0 +1,54 @@
+// GLS's static covariance over a stream, amortised (docs/estimators.md §7, "Static and white
+// errors", *Cost*). Not installed.
+//
+// The static part of a GLS estimate (Estimate::cov_static) costs about as much as the estimate
+// itself: one more normal matrix, of the weights u W^2. What it is subtracted from changes
+// faster than what is subtracted: the covariance's static part follows the specific forces
+// (scale factors multiply the signal; a transverse rate's share moves by half within 10 ms of
+// coning), while its white part, the noise carried through the fit's gain, changes only as the
+// weights and the linearisation do. So a stream computes the split exactly on some samples and,
+// on the others, carries the white part of the last exact one at the same phase:
+// cov_static = cov - white (the white part scaled down to fit where a variance of the
+// covariance shrank below it, so that no variance of the static part is negative).
+#pragma once
+
+#include "gyroless/estimator/estimate.hpp"
+#include "gyroless/estimator/estimator.hpp"
+
+#include <array>
+#include <cstdint>
+
+namespace gyroless::detail {
+
+class StaticShare {
+ public:
+  explicit StaticShare(int refresh_samples) noexcept : refresh_(refresh_samples) {}
+
+  /// The slot whose split may be carried to a sample at time t, these phases and exclusions,
+  /// whose state is about (w_ref, alpha_ref) (the previous fit's); -1: compute it exactly.
+  int find(double t, const Vec3& phase, std::uint32_t excluded, const Vec3& w_ref,
+           const Vec3& alpha_ref) const noexcept;
+  /// After the estimate: an exact static part (slot -1) is learnt, else the slot's split is
+  /// carried into e.cov_static. Unusable estimates are left as they are.
+  void finish(int slot, const Vec3& phase, Estimate& e) noexcept;
+  void reset() noexcept;
+
+ private:
+  struct Slot {
+    bool valid{false};
+    double t{0.0};              // time of the exact computation
+    Vec3 phase{Vec3::Zero()};
+    std::uint32_t excluded{0};
+    Vec3 w{Vec3::Zero()};       // the state it was computed at
+    Vec3 alpha{Vec3::Zero()};
+    int uses{0};                // samples it was carried to since
+    Mat6 white{Mat6::Zero()};   // cov - cov_static
+  };
+  bool same_phase(const Slot& s, const Vec3& phase) const noexcept;
+
+  static constexpr std::size_t kSlots = 4;
+  int refresh_;
+  std::array<Slot, kSlots> slots_{};
+};
+
+}  // namespace gyroless::detail
