@@ -110,13 +110,15 @@ Mat6 symmetric(const Mat6& c) noexcept { return 0.5 * (c + c.transpose()); }
 /// filter opens, and its output follows the per-sample estimates with their sigma.
 /// At least a thousandth of the whole covariance: a sensor model without noise has no
 /// uncorrelated part, and its estimates are then all static (the filter opens and follows
-/// them). Where even that is not positive definite, all of it.
+/// them). cov - cov_static is positive semi-definite as the estimators make it (GLS's exact
+/// split is a sandwich of u W^2, its carried split a scaled copy of one, ML's a multiple of
+/// cov, and fusion and averaging keep that), so the floor makes it definite; where a variance
+/// of it is not positive all the same (an input from elsewhere), the whole covariance is used.
 constexpr double kWhiteFloor = 1e-3;
 Mat6 fused_covariance(const Estimate& m) noexcept {
-  if (m.cov_static.isZero(0.0)) return symmetric(m.cov);
-  const Mat6 white = symmetric(m.cov - m.cov_static) + kWhiteFloor * symmetric(m.cov);
-  const Eigen::LLT<Mat6> llt(white);
-  return llt.info() == Eigen::Success ? white : symmetric(m.cov);
+  if (!m.has_static()) return symmetric(m.cov);
+  const Mat6 white = symmetric((1.0 + kWhiteFloor) * m.cov - m.cov_static);
+  return (white.diagonal().array() > 0.0).all() ? white : symmetric(m.cov);
 }
 
 /// One axis's whitened (w_a, alpha_a) innovation v = L^-1 nu (L the Cholesky factor of its

@@ -14,6 +14,8 @@
 
 #include <Eigen/Cholesky>
 
+#include <algorithm>
+
 namespace gyroless {
 
 Estimate to_body(const Estimate& c, const Mount& mount) noexcept {
@@ -21,11 +23,17 @@ Estimate to_body(const Estimate& c, const Mount& mount) noexcept {
   const Mat3& r = mount.body_from_cluster;
   b.w = r * c.w;
   b.alpha = r * c.alpha;
-  Mat6 rr = Mat6::Zero();
-  rr.topLeftCorner<3, 3>() = r;
-  rr.bottomRightCorner<3, 3>() = r;
-  b.cov = rr * c.cov * rr.transpose();
-  b.cov_static = rr * c.cov_static * rr.transpose();
+  if (r.isIdentity(0.0)) return b;  // the common mount: nothing to rotate
+  // diag(r, r) C diag(r, r)^T, block by block (half the products of the 6 x 6 form).
+  const auto rotate = [&r](const Mat6& from, Mat6& to) {
+    for (int i = 0; i < 6; i += 3)
+      for (int j = 0; j < 6; j += 3) {
+        const Mat3 rc = r * from.block<3, 3>(i, j);
+        to.block<3, 3>(i, j).noalias() = rc * r.transpose();
+      }
+  };
+  rotate(c.cov, b.cov);
+  if (c.has_static()) rotate(c.cov_static, b.cov_static);
   return b;
 }
 
@@ -174,28 +182,78 @@ Estimate Fuser::fuse(std::span<const Estimate> estimates, std::span<bool> reject
   // The static part: the clusters' static errors are independent of each other, so it is
   // sum_k T_k S_k T_k^T with the weight T_k the fusion gives cluster k: 1/m for the mean,
   // cov I_k for information fusion, i.e. cov (sum_k I_k S_k I_k) cov; one cluster's is its own.
+  // The information form costs more than the fusion itself, so over a stream it is computed
+  // where an input's static part is exact (or the inputs changed, or after kWhiteRefresh
+  // fusions) and carried in between as the clusters carry theirs: its white part
+  // cov - cov_static is kept, scaled down where a variance of cov shrank below it.
   out.cov_static.setZero();
-  bool any_static = false;
+  out.static_exact = false;
+  bool any_static = false, any_exact = false;
+  std::uint64_t inputs = 0;
   for (int i = 0; i < m; ++i) {
-    const auto ui = static_cast<std::size_t>(i);
-    if (index_[ui] < 0) continue;
-    const Mat6& sk = estimates[static_cast<std::size_t>(index_[ui])].cov_static;
-    if (sk.isZero(0.0)) continue;
+    const int k = index_[static_cast<std::size_t>(i)];
+    if (k < 0) continue;
+    inputs |= k < 64 ? std::uint64_t{1} << k : ~std::uint64_t{0};
+    const Estimate& ek = estimates[static_cast<std::size_t>(k)];
+    if (!ek.has_static()) continue;
     any_static = true;
-    if (used == 1 || options_.method == FusionMethod::kMean) {
-      out.cov_static += sk;
-    } else {
-      const Mat6 is = info_[ui] * sk;
-      out.cov_static.noalias() += is * info_[ui];
+    any_exact = any_exact || ek.static_exact;
+  }
+  const bool sandwich = options_.method == FusionMethod::kInformation && used > 1;
+  // A slot whose white part may be carried: same inputs, none of them exact now, and every
+  // variance of cov within kWhiteTolerance of the slot's.
+  WhiteSlot* carried = nullptr;
+  if (any_static && sandwich && !any_exact) {
+    for (WhiteSlot& w : white_) {
+      if (!w.valid || w.inputs != inputs || w.uses + 1 >= kWhiteRefresh) continue;
+      const double moved = (cov.diagonal().cwiseQuotient(w.variances).array() - 1.0).abs().maxCoeff();
+      if (moved <= kWhiteTolerance) {
+        carried = &w;
+        break;
+      }
     }
   }
-  if (any_static && used > 1) {
-    if (options_.method == FusionMethod::kMean) {
-      out.cov_static /= static_cast<double>(used) * used;
-    } else {
+  if (!any_static) {
+    for (WhiteSlot& w : white_) w.valid = false;
+  } else if (carried != nullptr) {
+    ++carried->uses;
+    double scale = 1.0;
+    for (int c = 0; c < 6; ++c)
+      if (cov(c, c) < carried->white(c, c)) scale = std::min(scale, cov(c, c) / carried->white(c, c));
+    out.cov_static = cov - scale * carried->white;
+  } else {
+    for (int i = 0; i < m; ++i) {
+      const auto ui = static_cast<std::size_t>(i);
+      if (index_[ui] < 0) continue;
+      const Estimate& ek = estimates[static_cast<std::size_t>(index_[ui])];
+      if (!ek.has_static()) continue;
+      if (!sandwich) {
+        out.cov_static += ek.cov_static;
+      } else {
+        const Mat6 is = info_[ui] * ek.cov_static;
+        out.cov_static.noalias() += is * info_[ui];
+      }
+    }
+    if (sandwich) {
       const Mat6 cm = cov * out.cov_static;
       out.cov_static.noalias() = cm * cov;
+      // Into the slot of the closest variances with the same inputs, else the next in turn.
+      WhiteSlot* slot = &white_[white_next_];
+      double best = kWhiteTolerance;
+      for (WhiteSlot& w : white_) {
+        if (!w.valid || w.inputs != inputs) continue;
+        const double moved = (cov.diagonal().cwiseQuotient(w.variances).array() - 1.0).abs().maxCoeff();
+        if (moved <= best) {
+          best = moved;
+          slot = &w;
+        }
+      }
+      if (slot == &white_[white_next_]) white_next_ = (white_next_ + 1) % white_.size();
+      *slot = WhiteSlot{true, 0, inputs, cov.diagonal(), cov - out.cov_static};
+    } else if (used > 1) {
+      out.cov_static /= static_cast<double>(used) * used;
     }
+    out.static_exact = any_exact;
   }
   out.clusters = used;
   // sensor-isolated: of the clusters that contributed (not of those rejected as outliers).

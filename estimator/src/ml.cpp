@@ -834,9 +834,11 @@ Estimate detail::estimate_ml_masked(const ClusterGeometry& g, const ClusterSampl
     if (error_aware) {
       if (req.static_exact) {
         e.cov_static = gls_static_covariance(d, wt, red, e.cov, sol.w_lin, uncorrelated);
+        e.static_exact = true;
       }
     } else if (o.sensor.white_variance() > uncorrelated) {
       e.cov_static = e.cov * (1.0 - uncorrelated / o.sensor.white_variance());
+      e.static_exact = true;
     }
   }
   const double llr = 0.5 * (cost.minus - cost.plus);

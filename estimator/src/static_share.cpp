@@ -74,7 +74,7 @@ void StaticShare::finish(int slot, const Vec3& phase, Estimate& e) noexcept {
       if (slots_[i].t < slots_[target].t) target = i;
   }
   Slot& s = slots_[target];
-  s.valid = !e.cov_static.isZero(0.0);  // a zero one (not finite) is not carried
+  s.valid = e.has_static();  // none (or not finite: zeroed) is not carried
   s.t = e.t;
   s.phase = phase;
   s.excluded = excluded;

@@ -7,6 +7,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <numbers>
+#include <memory>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <vector>
@@ -172,6 +175,71 @@ TEST(StaticErrors, AStreamCarriesTheStaticPartBetweenExactSamples) {
     EXPECT_LT(p95, 0.10) << "events " << events;
     EXPECT_LT(largest, 0.20) << "events " << events;
   }
+}
+
+TEST(StaticErrors, InformationFusionCarriesItsStaticPartBetweenExactInputs) {
+  // The fused static part cov (sum_k I_k S_k I_k) cov costs more than the fusion itself; over
+  // a stream the Fuser computes it where an input's static part is exact and carries its white
+  // part in between. Against that sandwich of the inputs it was given, on every sample of two
+  // uncalibrated clusters (the second mounted upside down) on the coning flight with its
+  // spin-up and kick: a slot is carried while every fused variance stays within 2 % of its
+  // own, so the carried variances are within that on 95 % of the samples and within 10 %
+  // everywhere; and it is computed on few of them (the clusters' exact samples, 1 in 16 per
+  // phase and cluster, and the events).
+  ClusterGeometry g;
+  test::Flight flight;
+  flight.events = true;
+  EstimatorOptions o;
+  o.sensor.scale_sigma = 0.03;
+  o.sensor.cross_axis_sigma = 0.01;
+  o.static_covariance = true;
+  std::array<Mount, 2> mounts;
+  mounts[1].body_from_cluster = Eigen::AngleAxisd(std::numbers::pi, Vec3::UnitZ()).toRotationMatrix();
+  std::array<std::unique_ptr<ClusterEstimator>, 2> est = {make_estimator(Method::kGLS, g, o),
+                                                          make_estimator(Method::kGLS, g, o)};
+  std::mt19937_64 rng(45);
+  const std::array<test::StaticErrors, 2> errors = {test::StaticErrors::draw(rng, o.sensor),
+                                                    test::StaticErrors::draw(rng, o.sensor)};
+  Fuser fuser(2, FusionOptions{});
+  std::vector<double> rel;
+  int exact = 0;
+  const int n = 1000;
+  for (int k = 0; k < n; ++k) {
+    const double t = k / test::kRate;
+    Vec3 w, alpha;
+    flight.at(t, w, alpha);
+    std::array<Estimate, 2> body;
+    for (std::size_t c = 0; c < 2; ++c) {
+      const Mat3 r = mounts[c].body_from_cluster;
+      ClusterSample s = exact_sample(g, t, Vec3(0.0, -9.81, 30.0), r.transpose() * w, r.transpose() * alpha);
+      s.y = errors[c].apply(s.y);
+      test::add_white_noise(s.y, rng, o.sensor.noise_mps2);
+      const Vec3 hint = r.transpose() * w;
+      body[c] = to_body(est[c]->update(s, &hint), mounts[c]);
+      ASSERT_TRUE(body[c].usable()) << "sample " << k;
+    }
+    bool rejected[2] = {};
+    const Estimate f = fuser.fuse(body, rejected, 2);
+    ASSERT_TRUE(f.usable() && f.clusters == 2) << "sample " << k;
+    exact += f.static_exact;
+    Mat6 sum = Mat6::Zero();
+    for (const Estimate& b : body) {
+      const Mat6 info = b.cov.inverse();
+      sum += info * b.cov_static * info;
+    }
+    const Mat6 reference = f.cov * sum * f.cov;
+    double worst = 0.0;
+    for (int c = 0; c < 6; ++c)
+      worst = std::max(worst, std::abs(f.cov_static(c, c) / reference(c, c) - 1.0));
+    rel.push_back(worst);
+  }
+  std::sort(rel.begin(), rel.end());
+  const double p95 = rel[static_cast<std::size_t>(0.95 * n)], largest = rel.back();
+  std::printf("fused exactly on %d of %d samples; carried fused static diagonal vs the inputs' "
+              "sandwich: 95 %% within %.4f, worst %.4f\n", exact, n, p95, largest);
+  EXPECT_LT(exact, n / 4);
+  EXPECT_LT(p95, 0.02);
+  EXPECT_LT(largest, 0.10);
 }
 
 // ---- the filter on uncalibrated sensors ------------------------------------------------------

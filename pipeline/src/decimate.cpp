@@ -23,6 +23,7 @@ const Estimate* EstimateAverager::add(const Estimate& e) noexcept {
     sum_.alpha.setZero();
     sum_.cov.setZero();
     sum_.cov_static.setZero();
+    sum_.static_exact = false;
     sum_.chi2 = 0.0;
   }
   ++count_;
@@ -34,6 +35,7 @@ const Estimate* EstimateAverager::add(const Estimate& e) noexcept {
     sum_.alpha += e.alpha;
     sum_.cov += e.cov;
     sum_.cov_static += e.cov_static;
+    sum_.static_exact = sum_.static_exact || e.static_exact;
     sum_.chi2 += e.chi2;
     sum_.dof = e.dof;
     sum_.iterations = e.iterations;
@@ -55,6 +57,7 @@ const Estimate* EstimateAverager::add(const Estimate& e) noexcept {
     out.alpha = sum_.alpha / k;
     out.cov = sum_.cov / k;
     out.cov_static = sum_.cov_static / k;
+    out.static_exact = sum_.static_exact;
     out.chi2 = sum_.chi2 / k;
     out.dof = sum_.dof;
     out.iterations = sum_.iterations;

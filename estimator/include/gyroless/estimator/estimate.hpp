@@ -44,6 +44,12 @@ struct Estimate {
   /// (docs/estimators.md, "Static and white errors"). cov - cov_static is the part that is new
   /// at every sample (noise, quantisation). Zero where the estimator does not separate them.
   Mat6 cov_static{Mat6::Zero()};
+  /// Whether cov_static was computed exactly for this sample; false where it was carried from a
+  /// recent exact one (a GLS stream, docs/estimators.md §7) or there is none. Fusion recomputes
+  /// its own static part when an input's is exact, and carries it in between.
+  bool static_exact{false};
+  /// Whether there is a static part: its variances are not all zero (cheap: the diagonal).
+  bool has_static() const noexcept { return !cov_static.diagonal().isZero(0.0); }
   std::uint32_t flags{kFlagNone};
   Quality quality{Quality::kInvalid};
   double chi2{0.0};                 // weighted residual sum of squares (where defined)

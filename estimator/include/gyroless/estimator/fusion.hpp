@@ -5,6 +5,7 @@
 #include "gyroless/estimator/estimate.hpp"
 
 #include <array>
+#include <cstdint>
 #include <optional>
 #include <span>
 #include <string_view>
@@ -35,7 +36,9 @@ struct FusionOptions {
 };
 
 /// Fuses up to `capacity` estimates; all storage is reserved at construction, fuse() neither
-/// allocates nor throws.
+/// allocates nor throws. Over a stream it carries the fused estimate's static part between
+/// samples whose inputs computed theirs exactly (Estimate::static_exact), as the GLS stream
+/// carries each cluster's: fused as the estimates are, it costs more than the fusion itself.
 class Fuser {
  public:
   Fuser(std::size_t capacity, FusionOptions options);
@@ -55,6 +58,21 @@ class Fuser {
   std::vector<double> d2_;
   std::vector<int> index_;
   static constexpr int kMaxRejectionPasses = 4;
+  static constexpr int kWhiteRefresh = 16;  // as EstimatorOptions::static_refresh_samples
+  static constexpr double kWhiteTolerance = 0.02;  // relative change of a variance of cov
+  /// The fused white part (cov - cov_static) of recent exact fusions of the static parts, with
+  /// the variances of cov it was computed at (the vibration phases alternate between
+  /// covariances of different shapes: one slot each) and which inputs it was of (bit k:
+  /// estimates[k]; all bits when k >= 64).
+  struct WhiteSlot {
+    bool valid{false};
+    int uses{0};
+    std::uint64_t inputs{0};
+    Vec6 variances{Vec6::Zero()};
+    Mat6 white{Mat6::Zero()};
+  };
+  std::array<WhiteSlot, 4> white_{};
+  std::size_t white_next_{0};
 };
 
 }  // namespace gyroless
