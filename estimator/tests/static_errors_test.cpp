@@ -120,6 +120,11 @@ TEST(StaticErrors, ItIsComputedOnlyWhenAsked) {
     EXPECT_FALSE(make_estimator(m, g, o)->update(s, &kW).cov_static.isZero(0.0)) << to_string(m);
     o.static_covariance = false;
   }
+  // The other methods report none, asked or not.
+  o.static_covariance = true;
+  for (const Method m : {Method::kFixedOnly, Method::kClosedForm}) {
+    EXPECT_TRUE(make_estimator(m, g, o)->update(s, &kW).cov_static.isZero(0.0)) << to_string(m);
+  }
 }
 
 TEST(StaticErrors, AStreamCarriesTheStaticPartBetweenExactSamples) {
