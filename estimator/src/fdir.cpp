@@ -85,8 +85,7 @@ class FdirEstimator final : public ClusterEstimator {
     // GLS's static part: carried from a recent exact one where it may be (static_share.hpp).
     const auto static_slot = [&](std::uint32_t excluded) {
       return o_.static_covariance && use_prior
-                 ? share_.find(s.t, s.phase_rad, excluded & kAllChannels, prior_.tail<3>(),
-                               prior_.segment<3>(3))
+                 ? share_.find(s.t, s.phase_rad, excluded & kAllChannels, prior_)
                  : -1;
     };
     int slot = static_slot(req.excluded);

@@ -11,10 +11,9 @@
 #include "gyroless/estimator/fusion.hpp"
 
 #include "internal.hpp"
+#include "static_share.hpp"
 
 #include <Eigen/Cholesky>
-
-#include <algorithm>
 
 namespace gyroless {
 
@@ -179,13 +178,28 @@ Estimate Fuser::fuse(std::span<const Estimate> estimates, std::span<bool> reject
   out.w = x.head<3>();
   out.alpha = x.tail<3>();
   out.cov = cov;
-  // The static part: the clusters' static errors are independent of each other, so it is
-  // sum_k T_k S_k T_k^T with the weight T_k the fusion gives cluster k: 1/m for the mean,
-  // cov I_k for information fusion, i.e. cov (sum_k I_k S_k I_k) cov; one cluster's is its own.
-  // The information form costs more than the fusion itself, so over a stream it is computed
-  // where an input's static part is exact (or the inputs changed, or after kWhiteRefresh
-  // fusions) and carried in between as the clusters carry theirs: its white part
-  // cov - cov_static is kept, scaled down where a variance of cov shrank below it.
+  fuse_static(estimates, m, used, out);
+  out.clusters = used;
+  // sensor-isolated: of the clusters that contributed (not of those rejected as outliers).
+  for (int i = 0; i < m; ++i) {
+    const int k = index_[static_cast<std::size_t>(i)];
+    if (k >= 0) flags |= estimates[static_cast<std::size_t>(k)].flags & kFlagSensorIsolated;
+  }
+  flags |= all_ambiguous & kFlagSignAmbiguous;
+  if (used < expected) flags |= kFlagDegraded;
+  out.flags = flags;
+  out.quality = detail::quality_from_flags(flags);
+  return out;
+}
+
+// The static part: the clusters' static errors are independent of each other, so it is
+// sum_k T_k S_k T_k^T with the weight T_k the fusion gives cluster k: 1/m for the mean, cov I_k
+// for information fusion, i.e. cov (sum_k I_k S_k I_k) cov; one cluster's is its own. The
+// information form costs more than the fusion itself, so over a stream it is computed where an
+// input's static part is exact (or the inputs changed, or after kWhiteRefresh fusions) and
+// carried in between as the clusters carry theirs (carried_static, static_share.hpp).
+void Fuser::fuse_static(std::span<const Estimate> estimates, int m, int used, Estimate& out) noexcept {
+  const Mat6& cov = out.cov;
   out.cov_static.setZero();
   out.static_exact = false;
   bool any_static = false, any_exact = false;
@@ -199,73 +213,58 @@ Estimate Fuser::fuse(std::span<const Estimate> estimates, std::span<bool> reject
     any_static = true;
     any_exact = any_exact || ek.static_exact;
   }
-  const bool sandwich = options_.method == FusionMethod::kInformation && used > 1;
-  // A slot whose white part may be carried: same inputs, none of them exact now, and every
-  // variance of cov within kWhiteTolerance of the slot's.
-  WhiteSlot* carried = nullptr;
-  if (any_static && sandwich && !any_exact) {
-    for (WhiteSlot& w : white_) {
-      if (!w.valid || w.inputs != inputs || w.uses + 1 >= kWhiteRefresh) continue;
-      const double moved = (cov.diagonal().cwiseQuotient(w.variances).array() - 1.0).abs().maxCoeff();
-      if (moved <= kWhiteTolerance) {
-        carried = &w;
-        break;
-      }
-    }
-  }
   if (!any_static) {
     for (WhiteSlot& w : white_) w.valid = false;
-  } else if (carried != nullptr) {
-    ++carried->uses;
-    double scale = 1.0;
-    for (int c = 0; c < 6; ++c)
-      if (cov(c, c) < carried->white(c, c)) scale = std::min(scale, cov(c, c) / carried->white(c, c));
-    out.cov_static = cov - scale * carried->white;
-  } else {
-    for (int i = 0; i < m; ++i) {
-      const auto ui = static_cast<std::size_t>(i);
-      if (index_[ui] < 0) continue;
-      const Estimate& ek = estimates[static_cast<std::size_t>(index_[ui])];
-      if (!ek.has_static()) continue;
-      if (!sandwich) {
-        out.cov_static += ek.cov_static;
-      } else {
-        const Mat6 is = info_[ui] * ek.cov_static;
-        out.cov_static.noalias() += is * info_[ui];
-      }
-    }
-    if (sandwich) {
-      const Mat6 cm = cov * out.cov_static;
-      out.cov_static.noalias() = cm * cov;
-      // Into the slot of the closest variances with the same inputs, else the next in turn.
-      WhiteSlot* slot = &white_[white_next_];
-      double best = kWhiteTolerance;
-      for (WhiteSlot& w : white_) {
-        if (!w.valid || w.inputs != inputs) continue;
-        const double moved = (cov.diagonal().cwiseQuotient(w.variances).array() - 1.0).abs().maxCoeff();
-        if (moved <= best) {
-          best = moved;
-          slot = &w;
-        }
-      }
-      if (slot == &white_[white_next_]) white_next_ = (white_next_ + 1) % white_.size();
-      *slot = WhiteSlot{true, 0, inputs, cov.diagonal(), cov - out.cov_static};
-    } else if (used > 1) {
-      out.cov_static /= static_cast<double>(used) * used;
-    }
-    out.static_exact = any_exact;
+    return;
   }
-  out.clusters = used;
-  // sensor-isolated: of the clusters that contributed (not of those rejected as outliers).
+  const bool sandwich = options_.method == FusionMethod::kInformation && used > 1;
+  // How far the variances of cov moved from a slot's (relative, the largest).
+  const auto moved = [&cov](const WhiteSlot& w) {
+    return (cov.diagonal().cwiseQuotient(w.variances).array() - 1.0).abs().maxCoeff();
+  };
+  if (sandwich && !any_exact) {
+    // A slot of the same inputs whose variances are within kWhiteTolerance of cov's.
+    for (WhiteSlot& w : white_) {
+      if (!w.valid || w.inputs != inputs || w.uses + 1 >= kWhiteRefresh) continue;
+      if (moved(w) <= kWhiteTolerance) {
+        ++w.uses;
+        out.cov_static = detail::carried_static(cov, w.white);
+        return;
+      }
+    }
+  }
   for (int i = 0; i < m; ++i) {
-    const int k = index_[static_cast<std::size_t>(i)];
-    if (k >= 0) flags |= estimates[static_cast<std::size_t>(k)].flags & kFlagSensorIsolated;
+    const auto ui = static_cast<std::size_t>(i);
+    if (index_[ui] < 0) continue;
+    const Estimate& ek = estimates[static_cast<std::size_t>(index_[ui])];
+    if (!ek.has_static()) continue;
+    if (!sandwich) {
+      out.cov_static += ek.cov_static;
+    } else {
+      const Mat6 is = info_[ui] * ek.cov_static;
+      out.cov_static.noalias() += is * info_[ui];
+    }
   }
-  flags |= all_ambiguous & kFlagSignAmbiguous;
-  if (used < expected) flags |= kFlagDegraded;
-  out.flags = flags;
-  out.quality = detail::quality_from_flags(flags);
-  return out;
+  out.static_exact = any_exact;
+  if (!sandwich) {
+    if (used > 1) out.cov_static /= static_cast<double>(used) * used;
+    return;
+  }
+  const Mat6 cm = cov * out.cov_static;
+  out.cov_static.noalias() = cm * cov;
+  // Into the slot of the closest variances with the same inputs, else the next in turn.
+  WhiteSlot* slot = &white_[white_next_];
+  double best = kWhiteTolerance;
+  for (WhiteSlot& w : white_) {
+    if (!w.valid || w.inputs != inputs) continue;
+    const double d = moved(w);
+    if (d <= best) {
+      best = d;
+      slot = &w;
+    }
+  }
+  if (slot == &white_[white_next_]) white_next_ = (white_next_ + 1) % white_.size();
+  *slot = WhiteSlot{true, 0, inputs, cov.diagonal(), cov - out.cov_static};
 }
 
 }  // namespace gyroless

@@ -211,8 +211,7 @@ class GlsEstimator final : public ClusterEstimator {
     req.prior = use ? &prior_ : nullptr;
     // The static part: carried from a recent exact one where it may be (static_share.hpp).
     const int slot = o_.static_covariance && use
-                         ? share_.find(s.t, s.phase_rad, s.excluded_channels & detail::kAllChannels,
-                                       prior_.tail<3>(), prior_.segment<3>(3))
+                         ? share_.find(s.t, s.phase_rad, s.excluded_channels & detail::kAllChannels, prior_)
                          : -1;
     req.static_exact = slot < 0;
     detail::Vec9 fitted;

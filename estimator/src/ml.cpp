@@ -20,7 +20,6 @@
 // -w: q(-w) - q(w), which only the Coriolis terms make non-zero.
 #include "internal.hpp"
 
-#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
 #include <algorithm>

@@ -23,6 +23,13 @@ constexpr double kOmegaFloorSquared = 9.81 / 0.05;
 
 }  // namespace
 
+Mat6 carried_static(const Mat6& cov, const Mat6& white) noexcept {
+  double scale = 1.0;
+  for (int c = 0; c < 6; ++c)
+    if (cov(c, c) < white(c, c)) scale = std::min(scale, cov(c, c) / white(c, c));
+  return cov - scale * white;
+}
+
 bool StaticShare::same_phase(const Slot& s, const Vec3& phase) const noexcept {
   constexpr double kTurn = 2.0 * std::numbers::pi;
   for (int j = 0; j < 3; ++j) {
@@ -32,9 +39,10 @@ bool StaticShare::same_phase(const Slot& s, const Vec3& phase) const noexcept {
   return true;
 }
 
-int StaticShare::find(double t, const Vec3& phase, std::uint32_t excluded, const Vec3& w_ref,
-                      const Vec3& alpha_ref) const noexcept {
+int StaticShare::find(double t, const Vec3& phase, std::uint32_t excluded,
+                      const Vec9& prior) const noexcept {
   if (refresh_ <= 1) return -1;
+  const Vec3 alpha_ref = prior.segment<3>(3), w_ref = prior.tail<3>();
   for (std::size_t i = 0; i < kSlots; ++i) {
     const Slot& s = slots_[i];
     if (!s.valid || s.excluded != excluded || s.uses + 1 >= refresh_) continue;
@@ -53,12 +61,7 @@ void StaticShare::finish(int slot, const Vec3& phase, Estimate& e) noexcept {
   if (slot >= 0) {
     Slot& s = slots_[static_cast<std::size_t>(slot)];
     ++s.uses;
-    // Where the covariance shrank below the carried white part, the white part is scaled down
-    // to fit (no variance of the static part is negative).
-    double scale = 1.0;
-    for (int c = 0; c < 6; ++c)
-      if (e.cov(c, c) < s.white(c, c)) scale = std::min(scale, e.cov(c, c) / s.white(c, c));
-    e.cov_static = e.cov - scale * s.white;
+    e.cov_static = carried_static(e.cov, s.white);
     return;
   }
   // Exact: learn it, in the slot of this phase (else an empty or the oldest one).

@@ -12,22 +12,26 @@
 // covariance shrank below it, so that no variance of the static part is negative).
 #pragma once
 
-#include "gyroless/estimator/estimate.hpp"
-#include "gyroless/estimator/estimator.hpp"
+#include "internal.hpp"
 
 #include <array>
 #include <cstdint>
 
 namespace gyroless::detail {
 
+/// The static part carried onto a covariance `cov` from a white part `white` computed on an
+/// earlier sample: cov - white, with `white` scaled down to fit where a variance of cov shrank
+/// below it (no variance of the result is negative). Shared by the GLS stream and fusion.
+Mat6 carried_static(const Mat6& cov, const Mat6& white) noexcept;
+
 class StaticShare {
  public:
   explicit StaticShare(int refresh_samples) noexcept : refresh_(refresh_samples) {}
 
   /// The slot whose split may be carried to a sample at time t, these phases and exclusions,
-  /// whose state is about (w_ref, alpha_ref) (the previous fit's); -1: compute it exactly.
-  int find(double t, const Vec3& phase, std::uint32_t excluded, const Vec3& w_ref,
-           const Vec3& alpha_ref) const noexcept;
+  /// whose state is about that of `prior`, the previous fit (f0, alpha, w); -1: compute it
+  /// exactly.
+  int find(double t, const Vec3& phase, std::uint32_t excluded, const Vec9& prior) const noexcept;
   /// After the estimate: an exact static part (slot -1) is learnt, else the slot's split is
   /// carried into e.cov_static. Unusable estimates are left as they are.
   void finish(int slot, const Vec3& phase, Estimate& e) noexcept;

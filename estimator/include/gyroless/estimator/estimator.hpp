@@ -114,8 +114,9 @@ struct EstimatorOptions {
   /// not used, so it is off by default and then costs nothing (cov_static stays zero).
   bool static_covariance{false};
   /// GLS over a stream (make_estimator): the static part is computed exactly on one sample in
-  /// this many at each vibration phase, and carried to the others in proportion to their own
-  /// covariance (docs/estimators.md §7, "Static and white errors"). 1: exact on every sample.
+  /// this many at each vibration phase (sooner when the state moved), and on the others the
+  /// exact sample's white part is carried: cov_static = cov - white (docs/estimators.md §7,
+  /// "Static and white errors"). 1: exact on every sample.
   int static_refresh_samples{16};
   FdirOptions fdir;
 };

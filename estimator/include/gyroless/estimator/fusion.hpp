@@ -58,6 +58,8 @@ class Fuser {
   std::vector<double> d2_;
   std::vector<int> index_;
   static constexpr int kMaxRejectionPasses = 4;
+  /// out.cov_static from the inputs used (index_), out.cov already fused.
+  void fuse_static(std::span<const Estimate> estimates, int m, int used, Estimate& out) noexcept;
   static constexpr int kWhiteRefresh = 16;  // as EstimatorOptions::static_refresh_samples
   static constexpr double kWhiteTolerance = 0.02;  // relative change of a variance of cov
   /// The fused white part (cov - cov_static) of recent exact fusions of the static parts, with
