@@ -19,10 +19,18 @@ namespace {
 
 using test::exact_sample;
 
-// The paper's rocket at 15 rev/s with some pitch/yaw rate and angular acceleration.
-const Vec3 kF0(30.0, -15.0, 20.0);
-const Vec3 kW(94.0, 4.0, -3.0);
-const Vec3 kAlpha(-20.0, 150.0, -80.0);
+const Vec3& kF0 = test::kRocketF0;
+const Vec3& kW = test::kRocketW;
+const Vec3& kAlpha = test::kRocketAlpha;
+
+/// The estimate of sample i of the rocket state from sensors with fresh static errors drawn
+/// from o.sensor and no noise (GLS or ML).
+Estimate with_fresh_static_errors(const ClusterGeometry& g, const EstimatorOptions& o,
+                                  std::mt19937_64& rng, int i, bool gls) {
+  ClusterSample s = exact_sample(g, i / 2000.0, kF0, kW, kAlpha);
+  s.y = test::StaticErrors::draw(rng, o.sensor).apply(s.y);
+  return estimate_ml(g, s, o, gls, gls ? nullptr : &kW);
+}
 
 /// RMS of e / sigma per component over `n` draws, sigma from `cov_of(estimate)`.
 template <typename Draw, typename CovOf>
@@ -58,12 +66,7 @@ TEST(StaticErrors, GlsSplitsItsCovarianceIntoStaticAndUncorrelatedParts) {
       },
       [](const Estimate& e) { return e.cov - e.cov_static; });
   const Vec6 fixed = normalised_spread(
-      n,
-      [&](int i) {
-        ClusterSample s = exact_sample(g, i / 2000.0, kF0, kW, kAlpha);
-        s.y = test::StaticErrors::draw(rng, o.sensor).apply(s.y);
-        return estimate_ml(g, s, o, true, nullptr);
-      },
+      n, [&](int i) { return with_fresh_static_errors(g, o, rng, i, true); },
       [](const Estimate& e) { return e.cov_static; });
   std::printf("e/sigma RMS, white part %.3f %.3f %.3f | %.3f %.3f %.3f, static part %.3f %.3f %.3f | "
               "%.3f %.3f %.3f\n",
@@ -93,12 +96,7 @@ TEST(StaticErrors, MlCountsTheBiasShareOfItsVarianceAsStatic) {
   std::mt19937_64 rng(31);
   const int n = 2000;
   const Vec6 spread = normalised_spread(
-      n,
-      [&](int i) {
-        ClusterSample s = exact_sample(g, i / 2000.0, kF0, kW, kAlpha);
-        s.y = test::StaticErrors::draw(rng, o.sensor).apply(s.y);
-        return estimate_ml(g, s, o, false, &kW);
-      },
+      n, [&](int i) { return with_fresh_static_errors(g, o, rng, i, false); },
       [](const Estimate& e) { return e.cov_static; });
   for (int c = 0; c < 6; ++c) EXPECT_NEAR(spread[c], 1.0, 0.08) << "component " << c;  // 5 x 1.6 %
   const Estimate e = estimate_ml(g, exact_sample(g, 0.0, kF0, kW, kAlpha), o, false, &kW);

@@ -11,10 +11,9 @@ namespace {
 
 using test::exact_sample;
 
-// The paper's rocket at 15 rev/s with some pitch/yaw rate and angular acceleration.
-const Vec3 kF0(30.0, -15.0, 20.0);
-const Vec3 kW(94.0, 4.0, -3.0);
-const Vec3 kAlpha(-20.0, 150.0, -80.0);
+const Vec3& kF0 = test::kRocketF0;
+const Vec3& kW = test::kRocketW;
+const Vec3& kAlpha = test::kRocketAlpha;
 
 TEST(Statistics, MlWithWhiteNoiseReachesTheCramerRaoBound) {
   ClusterGeometry g = test::unequal_geometry();

@@ -8,6 +8,12 @@
 
 namespace gyroless::test {
 
+/// The paper's rocket at 15 rev/s with some pitch/yaw rate and angular acceleration (cluster
+/// frame): the state the statistical tests draw their samples around.
+inline const Vec3 kRocketF0{30.0, -15.0, 20.0};
+inline const Vec3 kRocketW{94.0, 4.0, -3.0};
+inline const Vec3 kRocketAlpha{-20.0, 150.0, -80.0};
+
 inline ClusterSample exact_sample(const ClusterGeometry& g, double t, const Vec3& f0, const Vec3& w,
                                   const Vec3& alpha) {
   ClusterSample s;
