@@ -43,7 +43,8 @@ namespace detail {
 class FdirEstimator final : public ClusterEstimator {
  public:
   FdirEstimator(Method m, const ClusterGeometry& g, const EstimatorOptions& o)
-      : method_(m), g_(g), o_(o), error_aware_(m == Method::kGLS), share_(o.static_refresh_samples) {
+      : method_(m), g_(g), o_(o), error_aware_(m == Method::kGLS), share_(o.static_refresh_samples, g.spacing_m.minCoeff(),
+             std::sqrt(o.sensor.uncorrelated_variance())) {
     const FdirOptions& f = o.fdir;
     // false_alarm 0: no outlier tests (status bits and stuck outputs only).
     const auto threshold = [&f](int k) {
@@ -83,13 +84,9 @@ class FdirEstimator final : public ClusterEstimator {
     req.prior = use_prior ? &prior_ : nullptr;
     req.excluded = kept_out() | s.excluded_channels;
     // GLS's static part: carried from a recent exact one where it may be (static_share.hpp).
-    const auto static_slot = [&](std::uint32_t excluded) {
-      return o_.static_covariance && use_prior
-                 ? share_.find(s.t, s.phase_rad, excluded & kAllChannels, prior_)
-                 : -1;
-    };
-    int slot = static_slot(req.excluded);
-    req.static_exact = slot < 0;
+    int slot = -1;
+    req.share = &share_;
+    req.static_slot = &slot;
     // A masked fit starts from a recent fit's rate (the direct start uses every sensor).
     Vec3 start = Vec3::Zero();
     if (req.excluded != 0) {
@@ -97,7 +94,7 @@ class FdirEstimator final : public ClusterEstimator {
         start = prior_.tail<3>();
       } else {
         MlRequest direct{hint, req.prior, 0, nullptr};
-        direct.static_exact = false;  // only its rate is wanted
+        direct.static_part = false;  // only its rate is wanted
         start = estimate_ml_masked(g_, s, o_, error_aware_, direct, nullptr, nullptr).w;
       }
       req.start = &start;
@@ -120,8 +117,8 @@ class FdirEstimator final : public ClusterEstimator {
           again.excluded = mask | (c.axes << (3 * c.sensor));
           const Vec3 w0 = e.w;
           again.start = &w0;
-          const int again_slot = static_slot(again.excluded);
-          again.static_exact = again_slot < 0;
+          int again_slot = -1;
+          again.static_slot = &again_slot;
           FitInfo info2;
           Vec9 fitted2;
           const Estimate e2 = estimate_ml_masked(g_, s, o_, error_aware_, again, &fitted2, &info2);
@@ -140,7 +137,7 @@ class FdirEstimator final : public ClusterEstimator {
         }
       }
     }
-    if (o_.static_covariance && error_aware_) share_.finish(slot, s.phase_rad, e);
+    if (o_.static_covariance && error_aware_) share_.finish(slot, s.phase_rad, fitted, e);
     have_prior_ = e.usable();
     if (have_prior_) {
       prior_ = fitted;

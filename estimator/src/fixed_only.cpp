@@ -120,7 +120,7 @@ Estimate estimate_fixed_only(const ClusterGeometry& g, const ClusterSample& s,
   detail::MlRequest req;
   req.excluded = detail::kAllChannels & ~kFixedChannels;
   req.start = &start.w;
-  req.static_exact = false;  // fixed-only reports no static part (docs/estimators.md §7)
+  req.static_part = false;  // fixed-only reports no static part (docs/estimators.md §7)
   ClusterSample fixed = s;
   fixed.excluded_channels = 0;
   Estimate e = detail::estimate_ml_masked(g, fixed, o, true, req, nullptr, nullptr);

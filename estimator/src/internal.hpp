@@ -15,6 +15,8 @@
 
 namespace gyroless::detail {
 
+class StaticShare;  // static_share.hpp
+
 /// vec(M) index of M(row, col) in column-major order.
 constexpr int vec_index(int row, int col) noexcept { return 3 * col + row; }
 
@@ -203,9 +205,13 @@ struct MlRequest {
   /// Starting rate for Newton; null: this sample's direct (unweighted, all-sensor) solution,
   /// which a faulty sensor would spoil, so a masked fit is given a recent fit's rate.
   const Vec3* start{nullptr};
-  /// With EstimatorOptions::static_covariance: compute GLS's static part exactly (false: the
-  /// caller carries it over, static_share.hpp, and cov_static is left zero).
-  bool static_exact{true};
+  /// With EstimatorOptions::static_covariance, GLS's static part: false, none (only the rate is
+  /// wanted); true, exact unless `share` can carry a recent one to this fit's state, and then
+  /// left zero for share->finish() (static_share.hpp), with the slot to carry from in
+  /// *static_slot (-1 where it is exact).
+  bool static_part{true};
+  const StaticShare* share{nullptr};
+  int* static_slot{nullptr};
 };
 
 /// What a fit leaves for fault detection (fdir.cpp).

@@ -12,6 +12,7 @@
 #include "static_share.hpp"
 
 #include <algorithm>
+#include <cmath>
 
 namespace gyroless {
 
@@ -197,7 +198,8 @@ class StatelessEstimator final : public ClusterEstimator {
 class GlsEstimator final : public ClusterEstimator {
  public:
   GlsEstimator(const ClusterGeometry& g, const EstimatorOptions& o)
-      : g_(g), o_(o), share_(o.static_refresh_samples) {}
+      : g_(g), o_(o), share_(o.static_refresh_samples, g.spacing_m.minCoeff(),
+             std::sqrt(o.sensor.uncorrelated_variance())) {}
   Method method() const noexcept override { return Method::kGLS; }
   void reset() noexcept override {
     have_prior_ = false;
@@ -210,13 +212,12 @@ class GlsEstimator final : public ClusterEstimator {
     req.hint = hint;
     req.prior = use ? &prior_ : nullptr;
     // The static part: carried from a recent exact one where it may be (static_share.hpp).
-    const int slot = o_.static_covariance && use
-                         ? share_.find(s.t, s.phase_rad, s.excluded_channels & detail::kAllChannels, prior_)
-                         : -1;
-    req.static_exact = slot < 0;
+    int slot = -1;
+    req.share = &share_;
+    req.static_slot = &slot;
     detail::Vec9 fitted;
     Estimate e = detail::estimate_ml_masked(g_, s, o_, true, req, &fitted, nullptr);
-    if (o_.static_covariance) share_.finish(slot, s.phase_rad, e);
+    if (o_.static_covariance) share_.finish(slot, s.phase_rad, fitted, e);
     have_prior_ = e.usable();
     if (have_prior_) {
       prior_ = fitted;

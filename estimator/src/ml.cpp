@@ -19,6 +19,7 @@
 // h_i(theta) `gls_reweights` times. The global sign is a likelihood-ratio test of w against
 // -w: q(-w) - q(w), which only the Coriolis terms make non-zero.
 #include "internal.hpp"
+#include "static_share.hpp"
 
 #include <Eigen/Eigenvalues>
 
@@ -831,9 +832,18 @@ Estimate detail::estimate_ml_masked(const ClusterGeometry& g, const ClusterSampl
     // ML's weights are isotropic, so its static part is the bias's share of the white variance.
     const double uncorrelated = o.sensor.uncorrelated_variance();
     if (error_aware) {
-      if (req.static_exact) {
-        e.cov_static = gls_static_covariance(d, wt, red, e.cov, sol.w_lin, uncorrelated);
-        e.static_exact = true;
+      if (req.static_part) {
+        int slot = -1;
+        if (req.share != nullptr) {
+          Vec9 theta;
+          theta << x.head<6>(), sol.w;
+          slot = req.share->find(s.t, s.phase_rad, excluded, theta);
+        }
+        if (req.static_slot != nullptr) *req.static_slot = slot;
+        if (slot < 0) {
+          e.cov_static = gls_static_covariance(d, wt, red, e.cov, sol.w_lin, uncorrelated);
+          e.static_exact = true;
+        }
       }
     } else if (o.sensor.white_variance() > uncorrelated) {
       e.cov_static = e.cov * (1.0 - uncorrelated / o.sensor.white_variance());

@@ -8,18 +8,25 @@ namespace gyroless::detail {
 
 namespace {
 
-/// A carried split is at most this old (s), whatever refresh_samples says: across a gap the
-/// motion may have changed beyond what the state test sees.
-constexpr double kMaxAge = 0.02;
+/// A carried split is at most this old (s), whatever refresh_samples says, so that a slow
+/// stream (a few samples a second) still computes it a few times a second. The state test,
+/// not this, is what follows the motion.
+constexpr double kMaxAge = 0.25;
 /// Vibration phases (rad) within this of the exact sample's count as the same phase.
 constexpr double kPhaseTolerance = 0.05;
 /// The specific forces at a sensor a distance rho from the origin change with the state by
-/// about (|d alpha| + |dw| (2 |w| + |dw|)) rho. The split is recomputed once that exceeds this
-/// fraction of the forces' own scale, (|w|^2 + kOmegaFloorSquared) rho.
+/// about |d f0| + (|d alpha| + |dw| (2 |w| + |dw|)) rho. The split is recomputed once that
+/// exceeds this fraction of the forces' own scale, g + |w|^2 rho.
 constexpr double kStateTolerance = 0.1;
-/// g / 0.05 m: below this rate squared the centripetal terms of a cluster a few cm across are
-/// small against gravity, so a slow vehicle's changes do not force recomputations.
-constexpr double kOmegaFloorSquared = 9.81 / 0.05;
+/// The forces' floor: below |w|^2 rho = g the centripetal terms are small against gravity, so
+/// a slow vehicle's small changes do not force recomputations (its f0 turning does).
+constexpr double kGravity = 9.81;
+// A change within the fits' own noise is not one: an exact split is computed at its sample's
+// fitted state, noise and all, so recomputing it for a noise-sized change buys nothing. The
+// state test allows the noise's rms on top of its tolerance (Slot::jitter): that of the
+// difference of two fits, sqrt(2) (|df0| + rho (|d alpha| + 2 |w| |dw|)) with each term's rms
+// from the white part of the covariance (f0's at most the noise of F0 alone, which reads it).
+
 
 }  // namespace
 
@@ -40,25 +47,28 @@ bool StaticShare::same_phase(const Slot& s, const Vec3& phase) const noexcept {
 }
 
 int StaticShare::find(double t, const Vec3& phase, std::uint32_t excluded,
-                      const Vec9& prior) const noexcept {
+                      const Vec9& theta) const noexcept {
   if (refresh_ <= 1) return -1;
-  const Vec3 alpha_ref = prior.segment<3>(3), w_ref = prior.tail<3>();
+  const Vec3 f0 = theta.head<3>(), alpha = theta.segment<3>(3), w = theta.tail<3>();
   for (std::size_t i = 0; i < kSlots; ++i) {
     const Slot& s = slots_[i];
     if (!s.valid || s.excluded != excluded || s.uses + 1 >= refresh_) continue;
     const double age = t - s.t;
     if (!(age > 0.0 && age <= kMaxAge) || !same_phase(s, phase)) continue;
-    const double dw = (w_ref - s.w).norm();
-    const double change = (alpha_ref - s.alpha).norm() + dw * (2.0 * s.w.norm() + dw);
-    if (!(change <= kStateTolerance * (s.w.squaredNorm() + kOmegaFloorSquared))) continue;
+    const Vec3 w_s = s.theta.tail<3>();
+    const double dw = (w - w_s).norm();
+    const double change = (f0 - s.theta.head<3>()).norm() +
+                          ((alpha - s.theta.segment<3>(3)).norm() + dw * (2.0 * w_s.norm() + dw)) * lever_;
+    if (!(change <= kStateTolerance * (kGravity + w_s.squaredNorm() * lever_) + s.jitter)) continue;
     return static_cast<int>(i);
   }
   return -1;
 }
 
-void StaticShare::finish(int slot, const Vec3& phase, Estimate& e) noexcept {
+void StaticShare::finish(int slot, const Vec3& phase, const Vec9& theta, Estimate& e) noexcept {
   if (!e.usable()) return;
-  if (slot >= 0) {
+  if (!e.static_exact) {
+    if (slot < 0) return;  // not reached: a fit without an exact part was given a slot
     Slot& s = slots_[static_cast<std::size_t>(slot)];
     ++s.uses;
     e.cov_static = carried_static(e.cov, s.white);
@@ -81,10 +91,15 @@ void StaticShare::finish(int slot, const Vec3& phase, Estimate& e) noexcept {
   s.t = e.t;
   s.phase = phase;
   s.excluded = excluded;
-  s.w = e.w;
-  s.alpha = e.alpha;
+  s.theta = theta;
+  const Mat6 white = e.cov - e.cov_static;
+  s.jitter = std::sqrt(2.0) *
+             (std::sqrt(3.0) * noise_ +
+              lever_ * (std::sqrt(std::max(0.0, white.bottomRightCorner<3, 3>().trace())) +
+                        2.0 * theta.tail<3>().norm() *
+                            std::sqrt(std::max(0.0, white.topLeftCorner<3, 3>().trace()))));
   s.uses = 0;
-  s.white = e.cov - e.cov_static;
+  s.white = white;
 }
 
 void StaticShare::reset() noexcept {

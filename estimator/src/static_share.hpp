@@ -6,10 +6,13 @@
 // faster than what is subtracted: the covariance's static part follows the specific forces
 // (scale factors multiply the signal; a transverse rate's share moves by half within 10 ms of
 // coning), while its white part, the noise carried through the fit's gain, changes only as the
-// weights and the linearisation do. So a stream computes the split exactly on some samples and,
-// on the others, carries the white part of the last exact one at the same phase:
-// cov_static = cov - white (the white part scaled down to fit where a variance of the
-// covariance shrank below it, so that no variance of the static part is negative).
+// weights and the linearisation do, i.e. as the state (f0, alpha, w), the vibration phase and
+// the exclusions do: those fix the specific forces, so the weights and the fit's gain. So a
+// stream computes the split exactly on some samples and, on the others, carries the white part
+// of the last exact one at the same phase and about the same state: cov_static = cov - white
+// (the white part scaled down to fit where a variance of the covariance shrank below it, so
+// that no variance of the static part is negative). The state compared is the sample's own
+// fit, so the decision needs no previous sample and holds at any sample rate.
 #pragma once
 
 #include "internal.hpp"
@@ -26,15 +29,18 @@ Mat6 carried_static(const Mat6& cov, const Mat6& white) noexcept;
 
 class StaticShare {
  public:
-  explicit StaticShare(int refresh_samples) noexcept : refresh_(refresh_samples) {}
+  /// lever_m: the cluster's smallest F0 -> Fj distance, the scale that turns a change of the
+  /// angular terms into one of the forces; noise_mps2: the sensors' uncorrelated noise (sd).
+  StaticShare(int refresh_samples, double lever_m, double noise_mps2) noexcept
+      : refresh_(refresh_samples), lever_(lever_m), noise_(noise_mps2) {}
 
   /// The slot whose split may be carried to a sample at time t, these phases and exclusions,
-  /// whose state is about that of `prior`, the previous fit (f0, alpha, w); -1: compute it
-  /// exactly.
-  int find(double t, const Vec3& phase, std::uint32_t excluded, const Vec9& prior) const noexcept;
-  /// After the estimate: an exact static part (slot -1) is learnt, else the slot's split is
-  /// carried into e.cov_static. Unusable estimates are left as they are.
-  void finish(int slot, const Vec3& phase, Estimate& e) noexcept;
+  /// fitted at `theta` (f0, alpha, w); -1: compute it exactly.
+  int find(double t, const Vec3& phase, std::uint32_t excluded, const Vec9& theta) const noexcept;
+  /// After the estimate fitted at theta: an exact static part (e.static_exact) is learnt, else
+  /// the split of `slot` (what find() gave the fit) is carried into e.cov_static. Unusable
+  /// estimates are left as they are.
+  void finish(int slot, const Vec3& phase, const Vec9& theta, Estimate& e) noexcept;
   void reset() noexcept;
 
  private:
@@ -43,8 +49,8 @@ class StaticShare {
     double t{0.0};              // time of the exact computation
     Vec3 phase{Vec3::Zero()};
     std::uint32_t excluded{0};
-    Vec3 w{Vec3::Zero()};       // the state it was computed at
-    Vec3 alpha{Vec3::Zero()};
+    Vec9 theta{Vec9::Zero()};   // the state (f0, alpha, w) it was computed at
+    double jitter{0.0};         // rms of the forces' change between two fits from noise alone
     int uses{0};                // samples it was carried to since
     Mat6 white{Mat6::Zero()};   // cov - cov_static
   };
@@ -52,6 +58,8 @@ class StaticShare {
 
   static constexpr std::size_t kSlots = 4;
   int refresh_;
+  double lever_;
+  double noise_;
   std::array<Slot, kSlots> slots_{};
 };
 

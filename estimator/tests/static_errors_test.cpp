@@ -180,6 +180,70 @@ TEST(StaticErrors, AStreamCarriesTheStaticPartBetweenExactSamples) {
   }
 }
 
+TEST(StaticErrors, TheCarryFollowsEachFitsOwnStateAtAnySampleRate) {
+  // The carry is decided on the sample's own fit (f0, alpha, w), not on the previous sample's,
+  // so it holds where samples are too far apart for GLS's one-pass prior (here 125 sample sets
+  // per second, 8 ms apart: every fit is two-pass). A body turning at a constant rate,
+  // uncalibrated sensors, gravity turning in the body frame (f0 rotates at w): about 1 sample
+  // in 16 is exact. Then the same with a motor lighting at 1 s, its thrust rising to 10 g in
+  // 0.2 s: the static variances grow with |f0|^2, and the test on f0 recomputes the split while
+  // it does. Either way the carried variances stay within the state test's tolerance (10 %) on
+  // 95 % of the samples and within twice that everywhere (without the test on f0 the thrust's
+  // rise would be carried over: 28 % off at worst, here).
+  ClusterGeometry g;
+  EstimatorOptions o;
+  o.sensor.scale_sigma = 0.03;
+  o.sensor.cross_axis_sigma = 0.01;
+  o.static_covariance = true;
+  EstimatorOptions exact_o = o;
+  exact_o.static_refresh_samples = 1;
+  const Vec3 w(1.0, -0.5, 2.0);
+  const Vec3 gravity(0.0, 0.0, -9.81);
+  const double rate = 125.0;
+  int exact_steady = 0;
+  for (const bool thrust : {false, true}) {
+    auto carried = make_estimator(Method::kGLS, g, o);
+    auto exact = make_estimator(Method::kGLS, g, exact_o);
+    std::mt19937_64 rng(46);
+    const test::StaticErrors errors = test::StaticErrors::draw(rng, o.sensor);
+    std::vector<double> rel;
+    int same = 0;
+    const int n = 500;
+    for (int k = 0; k < n; ++k) {
+      const double t = k / rate;
+      // Body frame: an inertial vector seen from a body turning at w is rotated by -w t.
+      Vec3 f0 = Eigen::AngleAxisd(-w.norm() * t, w.normalized()) * gravity;
+      if (thrust) f0.x() += 98.1 * std::clamp((t - 1.0) / 0.2, 0.0, 1.0);
+      ClusterSample s = exact_sample(g, t, f0, w, Vec3::Zero());
+      s.y = errors.apply(s.y);
+      test::add_white_noise(s.y, rng, o.sensor.noise_mps2);
+      const Estimate a = carried->update(s, &w);
+      const Estimate b = exact->update(s, &w);
+      ASSERT_TRUE(a.usable() && b.usable()) << "sample " << k;
+      ASSERT_EQ(a.cov, b.cov) << "sample " << k << ": only the static part may differ";
+      same += a.static_exact;
+      double worst = 0.0;
+      for (int c = 0; c < 6; ++c)
+        worst = std::max(worst, std::abs(a.cov_static(c, c) / b.cov_static(c, c) - 1.0));
+      rel.push_back(worst);
+    }
+    std::sort(rel.begin(), rel.end());
+    const double p95 = rel[static_cast<std::size_t>(0.95 * n)], largest = rel.back();
+    std::printf("%s, %.0f samples/s: exact on %d of %d samples; carried static diagonal vs "
+                "exact: 95 %% within %.4f, worst %.4f\n",
+                thrust ? "turning, motor lit" : "turning", rate, same, n, p95, largest);
+    EXPECT_LT(p95, 0.10) << "thrust " << thrust;
+    EXPECT_LT(largest, 0.20) << "thrust " << thrust;
+    if (!thrust) {
+      exact_steady = same;
+      EXPECT_LT(same, n / 10);
+    } else {
+      EXPECT_GT(same, exact_steady) << "the thrust's rise must recompute the split";
+      EXPECT_LT(same, n / 5);
+    }
+  }
+}
+
 TEST(StaticErrors, InformationFusionCarriesItsStaticPartBetweenExactInputs) {
   // The fused static part cov (sum_k I_k S_k I_k) cov costs more than the fusion itself; over
   // a stream the Fuser computes it where an input's static part is exact and carries its white
