@@ -43,8 +43,12 @@ namespace detail {
 class FdirEstimator final : public ClusterEstimator {
  public:
   FdirEstimator(Method m, const ClusterGeometry& g, const EstimatorOptions& o)
-      : method_(m), g_(g), o_(o), error_aware_(m == Method::kGLS), share_(o.static_refresh_samples, g.spacing_m.minCoeff(),
-             std::sqrt(o.sensor.uncorrelated_variance())) {
+      : method_(m),
+        g_(g),
+        o_(o),
+        error_aware_(m == Method::kGLS),
+        share_(o.static_refresh_samples, g.spacing_m.minCoeff(),
+               std::sqrt(o.sensor.uncorrelated_variance())) {
     const FdirOptions& f = o.fdir;
     // false_alarm 0: no outlier tests (status bits and stuck outputs only).
     const auto threshold = [&f](int k) {

@@ -198,8 +198,10 @@ class StatelessEstimator final : public ClusterEstimator {
 class GlsEstimator final : public ClusterEstimator {
  public:
   GlsEstimator(const ClusterGeometry& g, const EstimatorOptions& o)
-      : g_(g), o_(o), share_(o.static_refresh_samples, g.spacing_m.minCoeff(),
-             std::sqrt(o.sensor.uncorrelated_variance())) {}
+      : g_(g),
+        o_(o),
+        share_(o.static_refresh_samples, g.spacing_m.minCoeff(),
+               std::sqrt(o.sensor.uncorrelated_variance())) {}
   Method method() const noexcept override { return Method::kGLS; }
   void reset() noexcept override {
     have_prior_ = false;

@@ -27,7 +27,6 @@ constexpr double kGravity = 9.81;
 // difference of two fits, sqrt(2) (|df0| + rho (|d alpha| + 2 |w| |dw|)) with each term's rms
 // from the white part of the covariance (f0's at most the noise of F0 alone, which reads it).
 
-
 }  // namespace
 
 Mat6 carried_static(const Mat6& cov, const Mat6& white) noexcept {
@@ -68,7 +67,7 @@ int StaticShare::find(double t, const Vec3& phase, std::uint32_t excluded,
 void StaticShare::finish(int slot, const Vec3& phase, const Vec9& theta, Estimate& e) noexcept {
   if (!e.usable()) return;
   if (!e.static_exact) {
-    if (slot < 0) return;  // not reached: a fit without an exact part was given a slot
+    if (slot < 0) return;  // not reached: the fit carries only where find() gave it a slot
     Slot& s = slots_[static_cast<std::size_t>(slot)];
     ++s.uses;
     e.cov_static = carried_static(e.cov, s.white);
