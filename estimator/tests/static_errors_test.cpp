@@ -125,6 +125,52 @@ TEST(StaticErrors, ItIsComputedOnlyWhenAsked) {
   }
 }
 
+/// A GLS stream that carries its static part between exact samples, against one that computes
+/// it exactly on every sample, over the same n samples (sample(k, rng) gives sample k and the
+/// rate to hint with), on uncalibrated sensors: how many were exact, and the largest relative
+/// error of a carried static variance, at the 95th percentile and at worst.
+struct CarryComparison {
+  int exact{0};
+  double p95{0.0}, largest{0.0};
+};
+template <typename SampleAt>
+CarryComparison compare_carry(int n, std::uint64_t seed, SampleAt&& sample) {
+  ClusterGeometry g;
+  EstimatorOptions o;
+  o.sensor.scale_sigma = 0.03;
+  o.sensor.cross_axis_sigma = 0.01;
+  o.static_covariance = true;
+  EstimatorOptions exact_o = o;
+  exact_o.static_refresh_samples = 1;
+  auto carried = make_estimator(Method::kGLS, g, o);
+  auto exact = make_estimator(Method::kGLS, g, exact_o);
+  std::mt19937_64 rng(seed);
+  const test::StaticErrors errors = test::StaticErrors::draw(rng, o.sensor);
+  CarryComparison out;
+  std::vector<double> rel;
+  for (int k = 0; k < n; ++k) {
+    Vec3 w;
+    ClusterSample s = sample(g, k, w);
+    s.y = errors.apply(s.y);
+    test::add_white_noise(s.y, rng, o.sensor.noise_mps2);
+    const Estimate a = carried->update(s, &w);
+    const Estimate b = exact->update(s, &w);
+    EXPECT_TRUE(a.usable() && b.usable()) << "sample " << k;
+    EXPECT_EQ(a.w, b.w) << "sample " << k << ": only the static part may differ";
+    EXPECT_EQ(a.cov, b.cov) << "sample " << k << ": only the static part may differ";
+    if (!(a.usable() && b.usable()) || a.w != b.w || a.cov != b.cov) return out;
+    out.exact += a.static_exact;
+    double worst = 0.0;
+    for (int c = 0; c < 6; ++c)
+      worst = std::max(worst, std::abs(a.cov_static(c, c) / b.cov_static(c, c) - 1.0));
+    rel.push_back(worst);
+  }
+  std::sort(rel.begin(), rel.end());
+  out.p95 = rel[static_cast<std::size_t>(0.95 * n)];
+  out.largest = rel.back();
+  return out;
+}
+
 TEST(StaticErrors, AStreamCarriesTheStaticPartBetweenExactSamples) {
   // GLS over a stream computes the split exactly on one sample in static_refresh_samples per
   // vibration phase, or sooner when the state has moved, and carries its white part to the
@@ -134,49 +180,22 @@ TEST(StaticErrors, AStreamCarriesTheStaticPartBetweenExactSamples) {
   // tolerance (10 % of the forces' scale) on 95 % of the samples and within twice that
   // everywhere, and the amortisation does happen: on the steady flight about 1 sample in 16 is
   // exact (the cost of the split is a sixteenth), with the events fewer than 1 in 8.
-  ClusterGeometry g;
-  EstimatorOptions o;
-  o.sensor.scale_sigma = 0.03;
-  o.sensor.cross_axis_sigma = 0.01;
-  o.static_covariance = true;
-  EstimatorOptions exact_o = o;
-  exact_o.static_refresh_samples = 1;
   for (const bool events : {false, true}) {
     test::Flight flight;
     flight.events = events;
-    auto carried = make_estimator(Method::kGLS, g, o);
-    auto exact = make_estimator(Method::kGLS, g, exact_o);
-    std::mt19937_64 rng(44);
-    const test::StaticErrors errors = test::StaticErrors::draw(rng, o.sensor);
-    std::vector<double> rel;
-    int same = 0;
     const int n = 1000;
-    for (int k = 0; k < n; ++k) {
+    const CarryComparison r = compare_carry(n, 44, [&](const ClusterGeometry& g, int k, Vec3& w) {
       const double t = k / test::kRate;
-      Vec3 w, alpha;
+      Vec3 alpha;
       flight.at(t, w, alpha);
-      ClusterSample s = exact_sample(g, t, Vec3(0.0, -9.81, 30.0), w, alpha);
-      s.y = errors.apply(s.y);
-      test::add_white_noise(s.y, rng, o.sensor.noise_mps2);
-      const Estimate a = carried->update(s, &w);
-      const Estimate b = exact->update(s, &w);
-      ASSERT_TRUE(a.usable() && b.usable()) << "sample " << k;
-      ASSERT_EQ(a.w, b.w) << "sample " << k << ": only the static part may differ";
-      ASSERT_EQ(a.cov, b.cov) << "sample " << k << ": only the static part may differ";
-      same += a.cov_static == b.cov_static;
-      double worst = 0.0;
-      for (int c = 0; c < 6; ++c)
-        worst = std::max(worst, std::abs(a.cov_static(c, c) / b.cov_static(c, c) - 1.0));
-      rel.push_back(worst);
-    }
-    std::sort(rel.begin(), rel.end());
-    const double p95 = rel[static_cast<std::size_t>(0.95 * n)], largest = rel.back();
+      return exact_sample(g, t, Vec3(0.0, -9.81, 30.0), w, alpha);
+    });
     std::printf("%s: exact on %d of %d samples; carried static diagonal vs exact: 95 %% within "
                 "%.4f, worst %.4f\n",
-                events ? "spin-up and kick" : "coning", same, n, p95, largest);
-    EXPECT_LT(same, events ? n / 8 : n / 12) << "events " << events;
-    EXPECT_LT(p95, 0.10) << "events " << events;
-    EXPECT_LT(largest, 0.20) << "events " << events;
+                events ? "spin-up and kick" : "coning", r.exact, n, r.p95, r.largest);
+    EXPECT_LT(r.exact, events ? n / 8 : n / 12) << "events " << events;
+    EXPECT_LT(r.p95, 0.10) << "events " << events;
+    EXPECT_LT(r.largest, 0.20) << "events " << events;
   }
 }
 
@@ -190,56 +209,31 @@ TEST(StaticErrors, TheCarryFollowsEachFitsOwnStateAtAnySampleRate) {
   // it does. Either way the carried variances stay within the state test's tolerance (10 %) on
   // 95 % of the samples and within twice that everywhere (without the test on f0 the thrust's
   // rise would be carried over: 28 % off at worst, here).
-  ClusterGeometry g;
-  EstimatorOptions o;
-  o.sensor.scale_sigma = 0.03;
-  o.sensor.cross_axis_sigma = 0.01;
-  o.static_covariance = true;
-  EstimatorOptions exact_o = o;
-  exact_o.static_refresh_samples = 1;
-  const Vec3 w(1.0, -0.5, 2.0);
+  const Vec3 turn(1.0, -0.5, 2.0);
   const Vec3 gravity(0.0, 0.0, -9.81);
   const double rate = 125.0;
   int exact_steady = 0;
   for (const bool thrust : {false, true}) {
-    auto carried = make_estimator(Method::kGLS, g, o);
-    auto exact = make_estimator(Method::kGLS, g, exact_o);
-    std::mt19937_64 rng(46);
-    const test::StaticErrors errors = test::StaticErrors::draw(rng, o.sensor);
-    std::vector<double> rel;
-    int same = 0;
     const int n = 500;
-    for (int k = 0; k < n; ++k) {
+    const CarryComparison r = compare_carry(n, 46, [&](const ClusterGeometry& g, int k, Vec3& w) {
       const double t = k / rate;
+      w = turn;
       // Body frame: an inertial vector seen from a body turning at w is rotated by -w t.
-      Vec3 f0 = Eigen::AngleAxisd(-w.norm() * t, w.normalized()) * gravity;
+      Vec3 f0 = Eigen::AngleAxisd(-turn.norm() * t, turn.normalized()) * gravity;
       if (thrust) f0.x() += 98.1 * std::clamp((t - 1.0) / 0.2, 0.0, 1.0);
-      ClusterSample s = exact_sample(g, t, f0, w, Vec3::Zero());
-      s.y = errors.apply(s.y);
-      test::add_white_noise(s.y, rng, o.sensor.noise_mps2);
-      const Estimate a = carried->update(s, &w);
-      const Estimate b = exact->update(s, &w);
-      ASSERT_TRUE(a.usable() && b.usable()) << "sample " << k;
-      ASSERT_EQ(a.cov, b.cov) << "sample " << k << ": only the static part may differ";
-      same += a.static_exact;
-      double worst = 0.0;
-      for (int c = 0; c < 6; ++c)
-        worst = std::max(worst, std::abs(a.cov_static(c, c) / b.cov_static(c, c) - 1.0));
-      rel.push_back(worst);
-    }
-    std::sort(rel.begin(), rel.end());
-    const double p95 = rel[static_cast<std::size_t>(0.95 * n)], largest = rel.back();
+      return exact_sample(g, t, f0, turn, Vec3::Zero());
+    });
     std::printf("%s, %.0f samples/s: exact on %d of %d samples; carried static diagonal vs "
                 "exact: 95 %% within %.4f, worst %.4f\n",
-                thrust ? "turning, motor lit" : "turning", rate, same, n, p95, largest);
-    EXPECT_LT(p95, 0.10) << "thrust " << thrust;
-    EXPECT_LT(largest, 0.20) << "thrust " << thrust;
+                thrust ? "turning, motor lit" : "turning", rate, r.exact, n, r.p95, r.largest);
+    EXPECT_LT(r.p95, 0.10) << "thrust " << thrust;
+    EXPECT_LT(r.largest, 0.20) << "thrust " << thrust;
     if (!thrust) {
-      exact_steady = same;
-      EXPECT_LT(same, n / 10);
+      exact_steady = r.exact;
+      EXPECT_LT(r.exact, n / 10);
     } else {
-      EXPECT_GT(same, exact_steady) << "the thrust's rise must recompute the split";
-      EXPECT_LT(same, n / 5);
+      EXPECT_GT(r.exact, exact_steady) << "the thrust's rise must recompute the split";
+      EXPECT_LT(r.exact, n / 5);
     }
   }
 }
