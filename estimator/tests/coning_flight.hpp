@@ -31,6 +31,30 @@ inline constexpr double kNoise = 0.49033;    // 50 mg
 inline double smooth(double u) { return u <= 0.0 ? 0.0 : (u >= 1.0 ? 1.0 : u * u * (3.0 - 2.0 * u)); }
 inline double smooth_rate(double u) { return u <= 0.0 || u >= 1.0 ? 0.0 : 6.0 * u * (1.0 - u); }
 
+/// The shape of a change from 0 to 1 over u in [0, 1]: the smoothstep (constant snap between
+/// its ends), a constant rate of change, or a raised cosine (1 - cos(pi u)) / 2, whose crackle
+/// pi^4 / 2 is sustained through the change.
+enum class Shape { kSmoothstep, kLinear, kRaisedCosine };
+inline double shaped(Shape s, double u) {
+  if (u <= 0.0) return 0.0;
+  if (u >= 1.0) return 1.0;
+  switch (s) {
+    case Shape::kLinear: return u;
+    case Shape::kRaisedCosine: return 0.5 * (1.0 - std::cos(std::numbers::pi * u));
+    case Shape::kSmoothstep: break;
+  }
+  return smooth(u);
+}
+inline double shaped_rate(Shape s, double u) {
+  if (u <= 0.0 || u >= 1.0) return 0.0;
+  switch (s) {
+    case Shape::kLinear: return 1.0;
+    case Shape::kRaisedCosine: return 0.5 * std::numbers::pi * std::sin(std::numbers::pi * u);
+    case Shape::kSmoothstep: break;
+  }
+  return smooth_rate(u);
+}
+
 /// A coning rocket: p decays from p0, two damped coning modes in q + i r (by default 5 Hz,
 /// 3 rad/s and -8 Hz, 2 rad/s: the flight), optionally a spin-up (30 -> 94 rad/s in
 /// 10 ms by default) and a kick (6 rad/s on q over 15 ms by default). w and alpha are exact
@@ -42,7 +66,8 @@ struct Flight {
   double p0{94.0}, tau{4.0};
   std::array<Mode, 2> modes{{{3.0, 5.0, 2.0, 0.3}, {2.0, -8.0, 3.0, 1.1}}};
   bool events{false};
-  bool linear_spin_up{false};  // the spin-up at constant p-dot (6 400 rad/s^2), not smoothstep
+  Shape spin_up_shape{Shape::kSmoothstep};
+  Shape kick_shape{Shape::kSmoothstep};
   double spin_up_t{0.2}, spin_up_s{0.010};
   double spin_from{30.0}, spin_to{94.0};  // p before and after the spin-up (rad/s)
   double kick_t{0.35}, kick_s{0.015};
@@ -53,8 +78,8 @@ struct Flight {
     double p = p0 * std::exp(-t / tau), pd = -p / tau;
     if (events) {  // spin_from until the spin-up, spin_to after it
       const double u = (t - spin_up_t) / spin_up_s, dp = spin_to - spin_from;
-      p = spin_from + dp * (linear_spin_up ? std::clamp(u, 0.0, 1.0) : smooth(u));
-      pd = dp * (linear_spin_up ? (u > 0.0 && u < 1.0 ? 1.0 : 0.0) : smooth_rate(u)) / spin_up_s;
+      p = spin_from + dp * shaped(spin_up_shape, u);
+      pd = dp * shaped_rate(spin_up_shape, u) / spin_up_s;
     }
     const std::complex<double> i(0.0, 1.0);
     std::complex<double> z = 0.0, zd = 0.0;
@@ -69,8 +94,8 @@ struct Flight {
     if (events) {
       if (kick_axis != 1 && kick_axis != 2) std::abort();  // a test's mistake, not a flight
       const double u = (t - kick_t) / kick_s;
-      w[kick_axis] += kick_radps * smooth(u);
-      alpha[kick_axis] += kick_radps * smooth_rate(u) / kick_s;
+      w[kick_axis] += kick_radps * shaped(kick_shape, u);
+      alpha[kick_axis] += kick_radps * shaped_rate(kick_shape, u) / kick_s;
     }
   }
   double roll(double t) const { return p0 * tau * (1.0 - std::exp(-t / tau)); }  // no events

@@ -10,7 +10,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <algorithm>
 #include <cstdio>
+#include <cstdlib>
+#include <string>
 #include <vector>
 
 namespace gyroless {
@@ -163,6 +166,64 @@ TEST(Filter, MirroredEventsAreFollowedAsTheOriginals) {
   }
 }
 
+TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
+  // The spin-up and the kick shaped as raised cosines (same change, same duration), which the
+  // defaults were not chosen on. Inside a raised cosine the crackle is sustained, pi^4 dw /
+  // (2 T^4) = 3.1e11 rad/s^5 for the spin-up, and a model of this family lags alpha by about one
+  // per-sample sigma per sample: during the ramp the filter is per-sample ML at best, and on
+  // single flights the spin-up's p-dot is above it, forward and smoothed (on these seeds up to
+  // 1.18x and 1.08x; docs/estimators.md section 7 says so and why). What holds, and is held
+  // here: the limit on the mean over the seeds for the spin-up, forward and smoothed,
+  // on every component; the kick's 1.5x on every flight, forward and smoothed; and the quiet
+  // axes filtering through both events.
+  Flight flight;
+  flight.events = true;
+  flight.spin_up_shape = Shape::kRaisedCosine;
+  flight.kick_shape = Shape::kRaisedCosine;
+  const double from[2] = {flight.spin_up_t, flight.kick_t};
+  const double to[2] = {flight.spin_up_t + flight.spin_up_s + 0.005, flight.kick_t + flight.kick_s + 0.005};
+  const char* name[2] = {"spin-up", "kick"};
+  for (const int clusters : {1, 2}) {
+    const int seeds = 12;
+    Vec6 mean[2] = {Vec6::Zero(), Vec6::Zero()}, worst[2] = {Vec6::Zero(), Vec6::Zero()};
+    Vec6 mean_smoothed[2] = {Vec6::Zero(), Vec6::Zero()}, worst_smoothed[2] = {Vec6::Zero(), Vec6::Zero()};
+    for (int seed = 0; seed < seeds; ++seed) {
+      const Flown run = fly(flight, clusters, 1000, 6000 + static_cast<std::uint64_t>(seed));
+      const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
+      const std::vector<Estimate> smo = estimates_of(smoothed(run.per_sample, defaults(FilterMode::kSmoother)));
+      for (int e = 0; e < 2; ++e) {
+        const Vec6 base = rms(run, run.per_sample, from[e], to[e]);
+        const Vec6 rf = rms(run, fwd, from[e], to[e]).cwiseQuotient(base);
+        const Vec6 rs = rms(run, smo, from[e], to[e]).cwiseQuotient(base);
+        mean[e] += rf / seeds;
+        worst[e] = worst[e].cwiseMax(rf);
+        mean_smoothed[e] += rs / seeds;
+        worst_smoothed[e] = worst_smoothed[e].cwiseMax(rs);
+      }
+    }
+    for (int c = 0; c < 6; ++c) {
+      EXPECT_LE(mean[0][c], 1.0) << clusters << " clusters, spin-up, forward, component " << c;
+      EXPECT_LE(mean_smoothed[0][c], 1.0) << clusters << " clusters, spin-up, smoother, component " << c;
+      EXPECT_LE(worst[1][c], 1.5) << clusters << " clusters, kick, forward, component " << c;
+      EXPECT_LE(worst_smoothed[1][c], 1.5) << clusters << " clusters, kick, smoother, component " << c;
+    }
+    for (int e = 0; e < 2; ++e) {
+      for (int a = 0; a < 3; ++a) {
+        if (a == e) continue;  // the spin-up is on p (axis 0), the kick on q (axis 1)
+        EXPECT_LE(mean[e][3 + a], 0.75) << clusters << " clusters, " << name[e] << ": alpha of quiet axis " << a;
+      }
+      std::printf("raised-cosine %s, %d clusters, over %d seeds: forward / per-sample mean %.3f %.3f %.3f | "
+                  "%.3f %.3f %.3f, worst %.3f %.3f %.3f | %.3f %.3f %.3f; smoother mean %.3f %.3f %.3f | "
+                  "%.3f %.3f %.3f, worst %.3f %.3f %.3f | %.3f %.3f %.3f\n",
+                  name[e], clusters, seeds, mean[e][0], mean[e][1], mean[e][2], mean[e][3], mean[e][4],
+                  mean[e][5], worst[e][0], worst[e][1], worst[e][2], worst[e][3], worst[e][4], worst[e][5],
+                  mean_smoothed[e][0], mean_smoothed[e][1], mean_smoothed[e][2], mean_smoothed[e][3],
+                  mean_smoothed[e][4], mean_smoothed[e][5], worst_smoothed[e][0], worst_smoothed[e][1],
+                  worst_smoothed[e][2], worst_smoothed[e][3], worst_smoothed[e][4], worst_smoothed[e][5]);
+    }
+  }
+}
+
 TEST(Filter, TheRampAfterAJumpIsFilteredAgain) {
   // A spin-up at constant p-dot: a jump of 6 400 rad/s^2 in one sample (opened by ~2^49), then
   // a ramp the model predicts exactly. The opening must not persist at the jump's size
@@ -171,7 +232,7 @@ TEST(Filter, TheRampAfterAJumpIsFilteredAgain) {
   // (about 0.45x, as in steady flight; with the jump's opening kept, 0.96-0.98x) and on p-dot.
   Flight flight;
   flight.events = true;
-  flight.linear_spin_up = true;
+  flight.spin_up_shape = Shape::kLinear;
   const double from = flight.spin_up_t + 0.003, to = flight.spin_up_t + flight.spin_up_s - 0.002;
   for (const int clusters : {1, 2}) {
     const int seeds = 12;
@@ -265,3 +326,4 @@ TEST(Filter, ALagThatBuildsSlowlyIsFoundBeforeItIsAnOutlier) {
 
 }  // namespace
 }  // namespace gyroless
+
