@@ -362,7 +362,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   if (!initialised_) {
     start(z, r, m.t, false);
     take_static(m, false, 0.0);
-    step_ = StepInfo{m.t, true, 0.0, Vec3::Constant(q_)};
+    step_ = StepInfo{m.t, true, 0.0, Vec3::Ones(), z, r};
     fused_ = true;
     return output(m, kFlagFilterReset, 1.0);
   }
@@ -390,7 +390,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
     p_ = fpf + q;
     start(z, r, m.t, true);
     take_static(m, flipped(), dt);
-    step_ = StepInfo{m.t, true, dt, Vec3::Constant(q_)};
+    step_ = StepInfo{m.t, true, dt, Vec3::Ones(), z, r};
     fused_ = true;
     return output(m, kFlagFilterReset, 1.0);
   };
@@ -529,7 +529,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   p_.triangularView<Eigen::StrictlyUpper>() = p_.transpose();
   t_ = m.t;
   take_static(m, flipped(), dt);
-  step_ = StepInfo{m.t, false, dt, opening * q_};
+  step_ = StepInfo{m.t, false, dt, opening, z, r};
   opening_ = opening;
   fused_ = true;
   return output(m, 0u, opening.maxCoeff());

@@ -1,11 +1,15 @@
 // The fixed-interval Rauch-Tung-Striebel smoother over RateFilter's steps (docs/estimators.md,
-// "Filter"). Between two restarts of the forward filter the backward pass is, for step k
-// followed by step k+1 (transition F over dt_{k+1}, process noise Q(dt_{k+1}, q_{k+1}), the
-// opened one where the forward pass opened it):
+// "Filter", *Smoother*). The forward pass's openings of the process noise persist forward in
+// time (halving per step, up to the sustained crackle's cover); the steps before an alarm,
+// where the lag was building below the alarm point, keep their small Q. The smoother first
+// makes the openings symmetric, o_k <- max(o_k, min(cap_k, o_{k+1} / 2)) per axis, runs the
+// Kalman recursion again with them from the first step of a segment where one grew, and then,
+// for step k followed by step k+1 (transition F over dt_{k+1}, process noise Q(dt_{k+1},
+// q_{k+1}) with those openings):
 //   x-_{k+1} = F x_k,  P-_{k+1} = F P_k F^T + Q,  C = P_k F^T (P-_{k+1})^-1,
 //   xs_k = x_k + C (xs_{k+1} - x-_{k+1}),  Ps_k = P_k + C (Ps_{k+1} - P-_{k+1}) C^T.
-// A restart ends a segment: the step before it keeps its forward value. P-_{k+1} spans many
-// orders of magnitude (roll angle to jerk), so it is solved after scaling by its diagonal.
+// A restart ends a segment: the step before it keeps its (re-)filtered value. P-_{k+1} spans
+// many orders of magnitude (roll angle to jerk), so it is solved after scaling by its diagonal.
 #include "gyroless/estimator/filter.hpp"
 
 #include <Eigen/Cholesky>
@@ -46,22 +50,59 @@ const FilteredEstimate& RtsSmoother::add(const Estimate& measurement) {
 
 std::vector<FilteredEstimate> RtsSmoother::smooth() const {
   const std::size_t n = steps_.size();
+  // The forward pass's openings, persisting backward in time as they persist forward: halving
+  // per step, never above the sustained crackle's cover (a larger opening stays in its step).
+  std::vector<Vec3> opening(n);
+  for (std::size_t i = n; i-- > 0;) {
+    opening[i] = steps_[i].opening;
+    if (i + 1 < n && !steps_[i + 1].reset)
+      opening[i] = opening[i].cwiseMax((0.5 * opening[i + 1]).cwiseMin(steps_[i].persist_cap));
+  }
+  // The forward pass again where an opening grew, in xs and ps (the backward pass below
+  // replaces them by the smoothed values in place): the forward pass's own state and
+  // covariance up to the first step whose opening grew in each segment, a Kalman step with the
+  // fused measurement from there on.
   std::vector<StateVec> xs(n);
   std::vector<StateMat> ps(n);
-  for (std::size_t i = n; i-- > 0;) {
+  const auto q_of = [&](std::size_t i) {
+    return steps_[i].q.cwiseQuotient(steps_[i].opening).cwiseProduct(opening[i]);
+  };
+  bool again = false;
+  for (std::size_t i = 0; i < n; ++i) {
     const RateFilter::Step& k = steps_[i];
-    if (i + 1 == n || steps_[i + 1].reset) {
+    if (k.reset || i == 0) again = false;
+    again = again || (!k.reset && i > 0 && opening[i] != k.opening);
+    if (!again) {
       xs[i] = k.x;
       ps[i] = k.p;
       continue;
     }
+    const StateMat f = RateFilter::transition(k.dt);
+    const StateVec x_pred = f * xs[i - 1];
+    const StateMat p_pred = f * ps[i - 1] * f.transpose() + RateFilter::process_noise(k.dt, q_of(i));
+    const Eigen::LLT<Mat6> llt(p_pred.block<6, 6>(1, 1) + k.r);
+    // S is positive definite where the forward pass's was (Q only grew); where it is not all
+    // the same, the forward pass's step stands, and the steps after it follow from it.
+    if (llt.info() != Eigen::Success) {
+      xs[i] = k.x;
+      ps[i] = k.p;
+      again = false;
+      continue;
+    }
+    const Eigen::Matrix<double, kFilterStates, 6> gain = llt.solve(p_pred.middleRows<6>(1)).transpose();
+    xs[i] = x_pred + gain * (k.z - x_pred.segment<6>(1));
+    ps[i] = p_pred - gain * p_pred.middleRows<6>(1);
+    ps[i] = 0.5 * (ps[i] + ps[i].transpose());
+  }
+  for (std::size_t i = n; i-- > 0;) {
+    if (i + 1 == n || steps_[i + 1].reset) continue;  // a segment's last step: its filtered value
     const RateFilter::Step& next = steps_[i + 1];
     const StateMat f = RateFilter::transition(next.dt);
-    const StateVec x_pred = f * k.x;
-    const StateMat p_pred = f * k.p * f.transpose() + RateFilter::process_noise(next.dt, next.q);
-    const StateMat c = smoother_gain(k.p, f, p_pred);
-    xs[i] = k.x + c * (xs[i + 1] - x_pred);
-    ps[i] = k.p + c * (ps[i + 1] - p_pred) * c.transpose();
+    const StateVec x_pred = f * xs[i];
+    const StateMat p_pred = f * ps[i] * f.transpose() + RateFilter::process_noise(next.dt, q_of(i + 1));
+    const StateMat c = smoother_gain(ps[i], f, p_pred);
+    xs[i] += c * (xs[i + 1] - x_pred);
+    ps[i] += c * (ps[i + 1] - p_pred) * c.transpose();
     ps[i] = 0.5 * (ps[i] + ps[i].transpose());
   }
   std::vector<FilteredEstimate> out = outputs_;

@@ -10,10 +10,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <algorithm>
 #include <cstdio>
-#include <cstdlib>
-#include <string>
 #include <vector>
 
 namespace gyroless {
@@ -170,12 +167,13 @@ TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
   // The spin-up and the kick shaped as raised cosines (same change, same duration), which the
   // defaults were not chosen on. Inside a raised cosine the crackle is sustained, pi^4 dw /
   // (2 T^4) = 3.1e11 rad/s^5 for the spin-up, and a model of this family lags alpha by about one
-  // per-sample sigma per sample: during the ramp the filter is per-sample ML at best, and on
-  // single flights the spin-up's p-dot is above it, forward and smoothed (on these seeds up to
-  // 1.18x and 1.08x; docs/estimators.md section 7 says so and why). What holds, and is held
-  // here: the limit on the mean over the seeds for the spin-up, forward and smoothed,
-  // on every component; the kick's 1.5x on every flight, forward and smoothed; and the quiet
-  // axes filtering through both events.
+  // per-sample sigma per sample: during the ramp the forward filter is per-sample ML at best,
+  // and on single flights its p-dot is above it (on these seeds up to 1.18x; docs/estimators.md
+  // section 7 says so and why). What holds, and is held here: the limit for the
+  // spin-up on the mean over the seeds forward, and on every flight smoothed (the smoother's
+  // openings persist backward in time too: with the forward pass's alone it reached 1.08x);
+  // the kick's 1.5x on every flight, forward and smoothed; and the quiet axes filtering
+  // through both events.
   Flight flight;
   flight.events = true;
   flight.spin_up_shape = Shape::kRaisedCosine;
@@ -203,7 +201,7 @@ TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
     }
     for (int c = 0; c < 6; ++c) {
       EXPECT_LE(mean[0][c], 1.0) << clusters << " clusters, spin-up, forward, component " << c;
-      EXPECT_LE(mean_smoothed[0][c], 1.0) << clusters << " clusters, spin-up, smoother, component " << c;
+      EXPECT_LE(worst_smoothed[0][c], 1.0) << clusters << " clusters, spin-up, smoother, component " << c;
       EXPECT_LE(worst[1][c], 1.5) << clusters << " clusters, kick, forward, component " << c;
       EXPECT_LE(worst_smoothed[1][c], 1.5) << clusters << " clusters, kick, smoother, component " << c;
     }
@@ -220,6 +218,52 @@ TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
                   mean_smoothed[e][0], mean_smoothed[e][1], mean_smoothed[e][2], mean_smoothed[e][3],
                   mean_smoothed[e][4], mean_smoothed[e][5], worst_smoothed[e][0], worst_smoothed[e][1],
                   worst_smoothed[e][2], worst_smoothed[e][3], worst_smoothed[e][4], worst_smoothed[e][5]);
+    }
+  }
+}
+
+TEST(Filter, SigmaStaysHonestThroughEventsOfEitherShape) {
+  // Through the spin-up and the kick, smoothstep and raised cosine: the normalised error e /
+  // sigma of the event's own alpha (p-dot, q-dot), pooled over 12 seeds and each event's 30
+  // samples, must stay in the band (RMS 0.5-1.25), forward and smoothed. Pooled,
+  // because within one event the smoother's errors are correlated over many samples and one
+  // flight's RMS scatters widely. The smoother's openings persist backward in time as the
+  // forward pass's persist forward: with the forward pass's openings alone the smoother smooths
+  // across the steps where the forward filter lagged before its next alarm, and over the
+  // raised-cosine kick its q-dot's e / sigma was 1.96-1.98.
+  const struct { const char* name; Shape shape; } shapes[] = {{"smoothstep", Shape::kSmoothstep},
+                                                              {"raised cosine", Shape::kRaisedCosine}};
+  for (const auto& sh : shapes) {
+    Flight flight;
+    flight.events = true;
+    flight.spin_up_shape = sh.shape;
+    flight.kick_shape = sh.shape;
+    const double from[2] = {flight.spin_up_t, flight.kick_t};
+    const double to[2] = {flight.spin_up_t + flight.spin_up_s + 0.005, flight.kick_t + flight.kick_s + 0.005};
+    const char* event[2] = {"spin-up p-dot", "kick q-dot"};
+    for (const int clusters : {1, 2}) {
+      double z2[2][2] = {}, n[2][2] = {};  // [forward, smoother][event]
+      for (int seed = 0; seed < 12; ++seed) {
+        const Flown run = fly(flight, clusters, 1000, 6000 + static_cast<std::uint64_t>(seed));
+        const std::vector<Estimate> est[2] = {
+            estimates_of(forward(run.per_sample, defaults(FilterMode::kForward))),
+            estimates_of(smoothed(run.per_sample, defaults(FilterMode::kSmoother)))};
+        for (int m = 0; m < 2; ++m)
+          for (int e = 0; e < 2; ++e)
+            for_each_error(run, est[m], from[e], to[e], [&](std::size_t k, const Vec6& err) {
+              z2[m][e] += err[3 + e] * err[3 + e] / est[m][k].cov(3 + e, 3 + e);
+              n[m][e] += 1.0;
+            });
+      }
+      for (int m = 0; m < 2; ++m)
+        for (int e = 0; e < 2; ++e) {
+          const double spread = std::sqrt(z2[m][e] / n[m][e]);
+          const char* mode = m == 0 ? "forward" : "smoother";
+          EXPECT_GT(spread, 0.5) << sh.name << ", " << clusters << " clusters, " << mode << ", " << event[e];
+          EXPECT_LT(spread, 1.25) << sh.name << ", " << clusters << " clusters, " << mode << ", " << event[e];
+          std::printf("%s, %d clusters, %s: e/sigma of the %s over 12 seeds %.3f\n", sh.name, clusters, mode,
+                      event[e], spread);
+        }
     }
   }
 }
@@ -326,4 +370,3 @@ TEST(Filter, ALagThatBuildsSlowlyIsFoundBeforeItIsAnOutlier) {
 
 }  // namespace
 }  // namespace gyroless
-

@@ -244,6 +244,12 @@ TEST(Filter, StructuredUpdateIsTheTextbookKalmanUpdate) {
     Vec6L z;
     z << e.w.cast<long double>(), e.alpha.cast<long double>();
     const Mat6L r = e.cov.cast<long double>();
+    // The step's record (what the smoother filters again with): the measurement and the
+    // covariance fused, and q the unopened density times the step's opening.
+    EXPECT_EQ(step.z, (Vec6() << e.w, e.alpha).finished()) << "t " << e.t;
+    EXPECT_LE((step.r - e.cov).cwiseAbs().maxCoeff(), 1e-15 * e.cov.cwiseAbs().maxCoeff()) << "t " << e.t;
+    for (int a = 0; a < 3; ++a)
+      EXPECT_DOUBLE_EQ(step.q[a] / step.opening[a], step.q[0] / step.opening[0]) << "t " << e.t;
     const Mat6L s = h * pp * h.transpose() + r;
     const Eigen::Matrix<long double, kFilterStates, 6> k = pp * h.transpose() * s.inverse();
     const VecL x = xp + k * (z - h * xp);

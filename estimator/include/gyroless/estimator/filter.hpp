@@ -101,9 +101,10 @@ class RateFilter {
   const StateVec& state() const noexcept { return x_; }
   const StateMat& covariance() const noexcept { return p_; }
 
-  /// What one fused step was, for the smoother: the updated state and covariance, and the
+  /// What one fused step was, for the smoother: the updated state and covariance, the
   /// transition that led to it (over dt, with crackle density q per body axis, opened on the
-  /// axes where the innovation asked for it). The prediction is recomputed from these.
+  /// axes where the innovation asked for it) and the measurement fused. The prediction is
+  /// recomputed from these.
   struct Step {
     double t{0.0};
     bool reset{false};  // the filter (re)started here: no transition from the previous step
@@ -113,11 +114,16 @@ class RateFilter {
     StateMat p{StateMat::Zero()};
     Mat6 cov_static{Mat6::Zero()};  // the fused estimate's static part (added to the output's)
     double roll_static_sigma{0.0};  // the roll angle's share of the static errors (added)
+    Vec6 z{Vec6::Zero()};           // the (w, alpha) fused, with the sign the filter chose
+    Mat6 r{Mat6::Zero()};           // the covariance it was fused with
+    Vec3 opening{Vec3::Ones()};     // q over the unopened density, per axis
+    double persist_cap{1.0};        // the largest opening that persists from step to step
   };
   /// The last fused step (valid after an update() that fused): its x and p are the state
   /// and covariance, copied here only for whoever asks (the smoother), not on every update.
   Step last_step() const noexcept {
-    return Step{step_.t, step_.reset, step_.dt, step_.q, x_, p_, static_, roll_static_sigma_};
+    return Step{step_.t, step_.reset, step_.dt, step_.opening * q_, x_, p_, static_, roll_static_sigma_,
+                step_.z, step_.r, step_.opening, persist_cap_};
   }
   bool last_fused() const noexcept { return fused_; }
 
@@ -147,9 +153,11 @@ class RateFilter {
     double t{0.0};
     bool reset{false};
     double dt{0.0};
-    Vec3 q{Vec3::Zero()};
+    Vec3 opening{Vec3::Ones()};
+    Vec6 z{Vec6::Zero()};
+    Mat6 r{Mat6::Zero()};
   };
-  StepInfo step_;              // the last fused step's t, reset, dt and q (its x, p: x_, p_)
+  StepInfo step_;              // the last fused step's t, reset, dt, opening, z and r (its x, p: x_, p_)
   bool fused_{false};
   Vec3 opening_{Vec3::Ones()}; // the last step's opening of the process noise, per axis
   /// Per body axis (columns), the fading mean of its whitened (w_a, alpha_a) innovation:
