@@ -37,6 +37,10 @@ int hil_main(int argc, char** argv) {
       "decode", "Print the estimates of a candump log of gyrolessd's output frames as RATES.csv "
                 "(rate-state frames, with roll,sigma_roll from roll-state frames, else "
                 "CANaerospace); bad lines go to stderr as file:line");
+  decode_cmd->footer(R"(
+Exit codes: 0 every line decoded; 64 usage; 65 bad lines or frames (on stderr as file:line,
+skipped: every good row is printed); 66 the log cannot be opened; 74 reading it failed
+part-way. See docs/hil.md.)");
   decode_cmd->add_option("log", decode_path, "candump log")->required();
   decode_cmd->add_option("--node-id", decode_node, "The daemon's [can] node_id")
       ->check(CLI::Range(1, 255))

@@ -291,7 +291,8 @@ CLI::App* add_run_command(CLI::App& app, RunOptions& o) {
   cmd->footer(R"(
 Exit codes: 0 every check held; 1 a check failed (the report's "Scenario checks" says which);
 64 usage; 66 an input is missing; 69 no CAN interface / cannot start a program; 70 internal
-error; 73 cannot write the outputs; 124/125 with-vcan timed out / failed. See docs/hil.md.)");
+error; 73 cannot write the outputs; 74 reading the capture or the truth back failed
+part-way; 124/125 with-vcan timed out / failed. See docs/hil.md.)");
   cmd->add_option("--sim", o.sim_dir,
                   "simulate's output directory (samples.log, config.toml, truth.csv, expect.toml)")
       ->required();

@@ -43,7 +43,10 @@ CLI::App* add_simulate_command(CLI::App& app, SimulateOptions& o) {
   CLI::App* cmd = app.add_subcommand(
       "simulate",
       "Simulate accelerometer clusters on a rigid body and write samples.csv, samples.log "
-      "(candump log of CAN FD sample frames), truth.csv and config.toml into --out");
+      "(candump log of CAN FD sample frames), truth.csv, config.toml and expect.toml into --out");
+  cmd->footer(R"(
+Exit codes: 0 written; 64 usage (a bad option or value); 70 internal error; 74 an output
+cannot be written. See docs/simulator.md.)");
   cmd->add_option_function<std::string>(
          "--scenario", [&o](const std::string& v) { o.scenario = *parse_scenario(v); },
          "rocket: nominal 6-DOF spinning rocket; rocket-mc: Monte Carlo launch dispersion, "
