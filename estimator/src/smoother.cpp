@@ -48,7 +48,7 @@ const FilteredEstimate& RtsSmoother::add(const Estimate& measurement) {
   return outputs_.back();
 }
 
-std::vector<FilteredEstimate> RtsSmoother::smooth() const {
+std::vector<FilteredEstimate> RtsSmoother::smooth() {
   const std::size_t n = steps_.size();
   // The forward pass's openings, persisting backward in time as they persist forward: halving
   // per step, never above the sustained crackle's cover (a larger opening stays in its step).
@@ -58,66 +58,61 @@ std::vector<FilteredEstimate> RtsSmoother::smooth() const {
     if (i + 1 < n && !steps_[i + 1].reset)
       opening[i] = opening[i].cwiseMax((0.5 * opening[i + 1]).cwiseMin(steps_[i].persist_cap));
   }
-  // The forward pass again where an opening grew, in xs and ps (the backward pass below
-  // replaces them by the smoothed values in place): the forward pass's own state and
-  // covariance up to the first step whose opening grew in each segment, a Kalman step with the
-  // fused measurement from there on.
-  std::vector<StateVec> xs(n);
-  std::vector<StateMat> ps(n);
   const auto q_of = [&](std::size_t i) {
     return steps_[i].q.cwiseQuotient(steps_[i].opening).cwiseProduct(opening[i]);
   };
+  // The forward pass again where an opening grew, in place in the steps (each step's x and p
+  // become the re-filtered ones): the forward pass's own up to the first step whose opening
+  // grew in each segment, a Kalman step with the fused measurement from there on.
   bool again = false;
   for (std::size_t i = 0; i < n; ++i) {
-    const RateFilter::Step& k = steps_[i];
+    RateFilter::Step& k = steps_[i];
     if (k.reset || i == 0) again = false;
     again = again || (!k.reset && i > 0 && opening[i] != k.opening);
-    if (!again) {
-      xs[i] = k.x;
-      ps[i] = k.p;
-      continue;
-    }
+    if (!again) continue;
+    const RateFilter::Step& prev = steps_[i - 1];
     const StateMat f = RateFilter::transition(k.dt);
-    const StateVec x_pred = f * xs[i - 1];
-    const StateMat p_pred = f * ps[i - 1] * f.transpose() + RateFilter::process_noise(k.dt, q_of(i));
+    const StateVec x_pred = f * prev.x;
+    const StateMat p_pred = f * prev.p * f.transpose() + RateFilter::process_noise(k.dt, q_of(i));
     const Eigen::LLT<Mat6> llt(p_pred.block<6, 6>(1, 1) + k.r);
     // S is positive definite where the forward pass's was (Q only grew); where it is not all
     // the same, the forward pass's step stands, and the steps after it follow from it.
     if (llt.info() != Eigen::Success) {
-      xs[i] = k.x;
-      ps[i] = k.p;
       again = false;
       continue;
     }
     const Eigen::Matrix<double, kFilterStates, 6> gain = llt.solve(p_pred.middleRows<6>(1)).transpose();
-    xs[i] = x_pred + gain * (k.z - x_pred.segment<6>(1));
-    ps[i] = p_pred - gain * p_pred.middleRows<6>(1);
-    ps[i] = 0.5 * (ps[i] + ps[i].transpose());
+    k.x = x_pred + gain * (k.z - x_pred.segment<6>(1));
+    k.p = p_pred - gain * p_pred.middleRows<6>(1);
+    k.p = 0.5 * (k.p + k.p.transpose());
   }
+  // The backward pass, in place: step i's filtered x and p become the smoothed ones, from
+  // step i + 1's smoothed ones.
   for (std::size_t i = n; i-- > 0;) {
     if (i + 1 == n || steps_[i + 1].reset) continue;  // a segment's last step: its filtered value
+    RateFilter::Step& k = steps_[i];
     const RateFilter::Step& next = steps_[i + 1];
     const StateMat f = RateFilter::transition(next.dt);
-    const StateVec x_pred = f * xs[i];
-    const StateMat p_pred = f * ps[i] * f.transpose() + RateFilter::process_noise(next.dt, q_of(i + 1));
-    const StateMat c = smoother_gain(ps[i], f, p_pred);
-    xs[i] += c * (xs[i + 1] - x_pred);
-    ps[i] += c * (ps[i + 1] - p_pred) * c.transpose();
-    ps[i] = 0.5 * (ps[i] + ps[i].transpose());
+    const StateVec x_pred = f * k.x;
+    const StateMat p_pred = f * k.p * f.transpose() + RateFilter::process_noise(next.dt, q_of(i + 1));
+    const StateMat c = smoother_gain(k.p, f, p_pred);
+    k.x += c * (next.x - x_pred);
+    k.p += c * (next.p - p_pred) * c.transpose();
+    k.p = 0.5 * (k.p + k.p.transpose());
   }
-  std::vector<FilteredEstimate> out = outputs_;
-  for (std::size_t j = 0; j < out.size(); ++j) {
+  for (std::size_t j = 0; j < outputs_.size(); ++j) {
     if (step_of_[j] < 0) continue;
-    const auto i = static_cast<std::size_t>(step_of_[j]);
-    FilteredEstimate& o = out[j];
-    o.estimate.w = xs[i].segment<3>(1);
-    o.estimate.alpha = xs[i].segment<3>(4);
-    o.estimate.cov = ps[i].block<6, 6>(1, 1) + steps_[i].cov_static;
-    o.roll_rad = xs[i][0];
-    o.roll_sigma_rad = std::sqrt(std::max(0.0, ps[i](0, 0)) +
-                                 steps_[i].roll_static_sigma * steps_[i].roll_static_sigma);
+    const RateFilter::Step& k = steps_[static_cast<std::size_t>(step_of_[j])];
+    FilteredEstimate& o = outputs_[j];
+    o.estimate.w = k.x.segment<3>(1);
+    o.estimate.alpha = k.x.segment<3>(4);
+    o.estimate.cov = k.p.block<6, 6>(1, 1) + k.cov_static;
+    o.roll_rad = k.x[0];
+    o.roll_sigma_rad = std::sqrt(std::max(0.0, k.p(0, 0)) + k.roll_static_sigma * k.roll_static_sigma);
   }
-  return out;
+  steps_.clear();
+  step_of_.clear();
+  return std::move(outputs_);
 }
 
 }  // namespace gyroless

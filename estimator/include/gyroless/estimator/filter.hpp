@@ -20,6 +20,7 @@
 
 #include <array>
 #include <cstdint>
+#include <deque>
 #include <optional>
 #include <string_view>
 #include <vector>
@@ -177,14 +178,17 @@ class RtsSmoother {
   const FilteredEstimate& add(const Estimate& measurement);
   bool last_fused() const noexcept { return filter_.last_fused(); }
   /// The smoothed outputs, one per add() in order: the forward filter's flags, the smoothed
-  /// state and covariance where it fused, the input where it did not.
-  std::vector<FilteredEstimate> smooth() const;
+  /// state and covariance where it fused, the input where it did not. Computed in place in
+  /// what add() kept, which it consumes (size() is 0 after it): call it once, after the last
+  /// add().
+  std::vector<FilteredEstimate> smooth();
   std::size_t size() const noexcept { return outputs_.size(); }
 
  private:
   RateFilter filter_;
   std::vector<FilteredEstimate> outputs_;  // the forward pass's outputs
-  std::vector<RateFilter::Step> steps_;    // one per fused output
+  // One per fused output; a deque, so that growing it never holds two copies (2.2 kB each).
+  std::deque<RateFilter::Step> steps_;
   std::vector<std::int64_t> step_of_;      // index into steps_ per output (-1: not fused)
 };
 
