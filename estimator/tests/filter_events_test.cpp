@@ -166,8 +166,9 @@ TEST(Filter, MirroredEventsAreFollowedAsTheOriginals) {
 TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
   // The spin-up and the kick shaped as raised cosines (same change, same duration), which the
   // defaults were not chosen on. Inside a raised cosine the crackle is sustained, pi^4 dw /
-  // (2 T^4) = 3.1e11 rad/s^5 for the spin-up, and a model of this family lags alpha by about one
-  // per-sample sigma per sample: during the ramp the forward filter is per-sample ML at best,
+  // (2 T^4) = 3.1e11 rad/s^5 for the spin-up, and a snap model that averages over even one
+  // sample lags alpha by about one per-sample sigma: during the ramp the forward filter is
+  // per-sample ML at best,
   // and on single flights its p-dot is above it (on these seeds up to 1.18x; docs/estimators.md
   // section 7 says so and why). What holds, and is held here: the limit for the
   // spin-up on the mean over the seeds forward, and on every flight smoothed (the smoother's
@@ -224,8 +225,8 @@ TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
 
 TEST(Filter, SigmaStaysHonestThroughEventsOfEitherShape) {
   // Through the spin-up and the kick, smoothstep and raised cosine: the normalised error e /
-  // sigma of the event's own alpha (p-dot, q-dot), pooled over 12 seeds and each event's 30
-  // samples, must stay in the band (RMS 0.5-1.25), forward and smoothed. Pooled,
+  // sigma of the event's own alpha (p-dot, q-dot), pooled over 12 seeds and each event's
+  // samples (30 for the spin-up, 40 for the kick), must stay in the band (RMS 0.5-1.25), forward and smoothed. Pooled,
   // because within one event the smoother's errors are correlated over many samples and one
   // flight's RMS scatters widely. The smoother's openings persist backward in time as the
   // forward pass's persist forward: with the forward pass's openings alone the smoother smooths

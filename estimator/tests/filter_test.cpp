@@ -248,8 +248,10 @@ TEST(Filter, StructuredUpdateIsTheTextbookKalmanUpdate) {
     // covariance fused, and q the unopened density times the step's opening.
     EXPECT_EQ(step.z, (Vec6() << e.w, e.alpha).finished()) << "t " << e.t;
     EXPECT_LE((step.r - e.cov).cwiseAbs().maxCoeff(), 1e-15 * e.cov.cwiseAbs().maxCoeff()) << "t " << e.t;
+    const FilterOptions fo = defaults(FilterMode::kForward);
+    const double unopened = fo.jerk_radps3 * fo.jerk_radps3 * std::pow(2.0 * std::numbers::pi * fo.bandwidth_hz, 3);
     for (int a = 0; a < 3; ++a)
-      EXPECT_DOUBLE_EQ(step.q[a] / step.opening[a], step.q[0] / step.opening[0]) << "t " << e.t;
+      EXPECT_NEAR(step.q[a] / step.opening[a], unopened, 1e-12 * unopened) << "t " << e.t << " axis " << a;
     const Mat6L s = h * pp * h.transpose() + r;
     const Eigen::Matrix<long double, kFilterStates, 6> k = pp * h.transpose() * s.inverse();
     const VecL x = xp + k * (z - h * xp);

@@ -16,8 +16,8 @@
 //
 // [filter] mode = "forward": the pipeline's filtered estimates, and RATES.csv gains the roll
 // and sigma_roll columns. "smoother": the fused estimates go through RtsSmoother's forward pass
-// as they come, and RATES.csv is written after its backward pass, at the end (about 0.9 kB of
-// memory per instant: 1.8 MB per second of a 2 kHz recording); a candump output is refused
+// as they come, and RATES.csv is written after its backward pass, at the end (about 2.9 kB of
+// memory per instant: 5.8 MB per second of a 2 kHz recording); a candump output is refused
 // (kCannotCreateOutput), as its frames would have no bus timing.
 #pragma once
 
