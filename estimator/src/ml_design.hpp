@@ -22,7 +22,6 @@ namespace gyroless::detail::ml {
 namespace {
 
 using Mat9 = Eigen::Matrix<double, 9, 9>;
-using Mat39 = Eigen::Matrix<double, 3, 9>;
 using Mat93 = Eigen::Matrix<double, 9, 3>;
 using Vec15 = Eigen::Matrix<double, 15, 1>;
 using Mat15 = Eigen::Matrix<double, 15, 15>;

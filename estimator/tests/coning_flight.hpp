@@ -20,6 +20,7 @@
 #include <numbers>
 #include <random>
 #include <span>
+#include <utility>
 #include <vector>
 
 namespace gyroless::test {
@@ -99,6 +100,10 @@ struct Flight {
     }
   }
   double roll(double t) const { return p0 * tau * (1.0 - std::exp(-t / tau)); }  // no events
+  /// The ends of each event's window for its statistics: 5 ms after the event (its start is
+  /// spin_up_t, kick_t).
+  double spin_up_window_end() const { return spin_up_t + spin_up_s + 0.005; }
+  double kick_window_end() const { return kick_t + kick_s + 0.005; }
 };
 
 struct Flown {
@@ -208,6 +213,42 @@ inline Vec6 rms(const Flown& run, const std::vector<Estimate>& est, double from,
   Vec6 sq = Vec6::Zero();
   const int n = for_each_error(run, est, from, to, [&](std::size_t, const Vec6& e) { sq += e.cwiseAbs2(); });
   return (sq / n).cwiseSqrt();
+}
+
+/// Per component, over flights: the mean and the worst of a filter's RMS over a window as a
+/// ratio to per-sample ML's there.
+struct Ratios {
+  Vec6 mean{Vec6::Zero()};
+  Vec6 worst{Vec6::Zero()};
+};
+struct WindowRatios {
+  Ratios forward, smoothed;  // smoothed stays zero unless asked for
+};
+
+/// `flight` flown `seeds` times (seeds first, first + 1, ...) with `clusters` clusters: forward's
+/// (and with `smoother` the smoother's) ratios over each window [from, to).
+inline std::vector<WindowRatios> window_ratios(const Flight& flight, int clusters, int seeds, std::uint64_t first,
+                                               const std::vector<std::pair<double, double>>& windows,
+                                               bool smoother) {
+  std::vector<WindowRatios> out(windows.size());
+  for (int seed = 0; seed < seeds; ++seed) {
+    const Flown run = fly(flight, clusters, 1000, first + static_cast<std::uint64_t>(seed));
+    const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
+    std::vector<Estimate> smo;
+    if (smoother) smo = estimates_of(smoothed(run.per_sample, defaults(FilterMode::kSmoother)));
+    for (std::size_t w = 0; w < windows.size(); ++w) {
+      const auto [from, to] = windows[w];
+      const Vec6 base = rms(run, run.per_sample, from, to);
+      const auto add = [&](Ratios& r, const std::vector<Estimate>& est) {
+        const Vec6 ratio = rms(run, est, from, to).cwiseQuotient(base);
+        r.mean += ratio / seeds;
+        r.worst = r.worst.cwiseMax(ratio);
+      };
+      add(out[w].forward, fwd);
+      if (smoother) add(out[w].smoothed, smo);
+    }
+  }
+  return out;
 }
 
 /// Normalised errors e / sigma over [from, to): their RMS per component and the share within 1.

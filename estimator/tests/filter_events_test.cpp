@@ -48,8 +48,8 @@ TEST(Filter, FollowsASpinUpAndAKickWithoutLag) {
   const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
   const std::vector<Estimate> smo = estimates_of(smoothed(run.per_sample, defaults(FilterMode::kSmoother)));
   const struct { const char* name; double from, to, limit; } events[] = {
-      {"spin-up", flight.spin_up_t, flight.spin_up_t + flight.spin_up_s + 0.005, 1.0},
-      {"kick", flight.kick_t, flight.kick_t + flight.kick_s + 0.005, 1.5}};
+      {"spin-up", flight.spin_up_t, flight.spin_up_window_end(), 1.0},
+      {"kick", flight.kick_t, flight.kick_window_end(), 1.5}};
   for (const auto& ev : events) {
     const Vec6 base = rms(run, run.per_sample, ev.from, ev.to);
     const Vec6 rf = rms(run, fwd, ev.from, ev.to).cwiseQuotient(base);
@@ -76,18 +76,10 @@ TEST(Filter, EventsOverManySeedsOpenOnlyTheirAxis) {
   flight.events = true;
   for (const int clusters : {1, 2}) {
     const int seeds = 12;
-    Vec6 mean[2] = {Vec6::Zero(), Vec6::Zero()}, worst[2] = {Vec6::Zero(), Vec6::Zero()};
-    for (int seed = 0; seed < seeds; ++seed) {
-      const Flown run = fly(flight, clusters, 1000, 2000 + static_cast<std::uint64_t>(seed));
-      const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
-      const double from[2] = {flight.spin_up_t, flight.kick_t};
-      const double to[2] = {flight.spin_up_t + flight.spin_up_s + 0.005, flight.kick_t + flight.kick_s + 0.005};
-      for (int e = 0; e < 2; ++e) {
-        const Vec6 ratio = rms(run, fwd, from[e], to[e]).cwiseQuotient(rms(run, run.per_sample, from[e], to[e]));
-        mean[e] += ratio / seeds;
-        worst[e] = worst[e].cwiseMax(ratio);
-      }
-    }
+    const std::vector<WindowRatios> r = window_ratios(
+        flight, clusters, seeds, 2000,
+        {{flight.spin_up_t, flight.spin_up_window_end()}, {flight.kick_t, flight.kick_window_end()}}, false);
+    const Vec6 mean[2] = {r[0].forward.mean, r[1].forward.mean}, worst[2] = {r[0].forward.worst, r[1].forward.worst};
     const struct { const char* name; int axis; double limit, worst; } events[2] = {{"spin-up", 0, 1.0, 1.0},
                                                                                {"kick", 1, 1.5, 1.5}};
     for (int e = 0; e < 2; ++e) {
@@ -131,21 +123,12 @@ TEST(Filter, MirroredEventsAreFollowedAsTheOriginals) {
     v.flight.events = true;
     const Flight& f = v.flight;
     const double from = v.spin ? f.spin_up_t : f.kick_t;
-    const double to = v.spin ? f.spin_up_t + f.spin_up_s + 0.005 : f.kick_t + f.kick_s + 0.005;
+    const double to = v.spin ? f.spin_up_window_end() : f.kick_window_end();
     const double limit = v.spin ? 1.0 : 1.5;
     for (const int clusters : {1, 2}) {
       const int seeds = 8;
-      Vec6 mean = Vec6::Zero(), worst = Vec6::Zero(), worst_smoothed = Vec6::Zero();
-      for (int seed = 0; seed < seeds; ++seed) {
-        const Flown run = fly(f, clusters, 1000, 4000 + static_cast<std::uint64_t>(seed));
-        const Vec6 base = rms(run, run.per_sample, from, to);
-        const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
-        const std::vector<Estimate> smo = estimates_of(smoothed(run.per_sample, defaults(FilterMode::kSmoother)));
-        const Vec6 ratio = rms(run, fwd, from, to).cwiseQuotient(base);
-        mean += ratio / seeds;
-        worst = worst.cwiseMax(ratio);
-        worst_smoothed = worst_smoothed.cwiseMax(rms(run, smo, from, to).cwiseQuotient(base));
-      }
+      const WindowRatios r = window_ratios(f, clusters, seeds, 4000, {{from, to}}, true)[0];
+      const Vec6 &mean = r.forward.mean, &worst = r.forward.worst, &worst_smoothed = r.smoothed.worst;
       for (int c = 0; c < 6; ++c) {
         EXPECT_LE(worst[c], limit) << v.name << ", " << clusters << " clusters, forward, component " << c;
         EXPECT_LE(worst_smoothed[c], limit) << v.name << ", " << clusters << " clusters, smoother, component " << c;
@@ -168,9 +151,8 @@ TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
   // defaults were not chosen on. Inside a raised cosine the crackle is sustained, pi^4 dw /
   // (2 T^4) = 3.1e11 rad/s^5 for the spin-up, and a snap model that averages over even one
   // sample lags alpha by about one per-sample sigma: during the ramp the forward filter is
-  // per-sample ML at best,
-  // and on single flights its p-dot is above it (on these seeds up to 1.18x; docs/estimators.md
-  // section 7 says so and why). What holds, and is held here: the limit for the
+  // per-sample ML at best, and on single flights its p-dot is above it (on these seeds up to
+  // 1.18x; docs/estimators.md section 7 says so and why). What holds, and is held here: the limit for the
   // spin-up on the mean over the seeds forward, and on every flight smoothed (the smoother's
   // openings persist backward in time too: with the forward pass's alone it reached 1.08x);
   // the kick's 1.5x on every flight, forward and smoothed; and the quiet axes filtering
@@ -179,27 +161,15 @@ TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
   flight.events = true;
   flight.spin_up_shape = Shape::kRaisedCosine;
   flight.kick_shape = Shape::kRaisedCosine;
-  const double from[2] = {flight.spin_up_t, flight.kick_t};
-  const double to[2] = {flight.spin_up_t + flight.spin_up_s + 0.005, flight.kick_t + flight.kick_s + 0.005};
   const char* name[2] = {"spin-up", "kick"};
   for (const int clusters : {1, 2}) {
     const int seeds = 12;
-    Vec6 mean[2] = {Vec6::Zero(), Vec6::Zero()}, worst[2] = {Vec6::Zero(), Vec6::Zero()};
-    Vec6 mean_smoothed[2] = {Vec6::Zero(), Vec6::Zero()}, worst_smoothed[2] = {Vec6::Zero(), Vec6::Zero()};
-    for (int seed = 0; seed < seeds; ++seed) {
-      const Flown run = fly(flight, clusters, 1000, 6000 + static_cast<std::uint64_t>(seed));
-      const std::vector<Estimate> fwd = estimates_of(forward(run.per_sample, defaults(FilterMode::kForward)));
-      const std::vector<Estimate> smo = estimates_of(smoothed(run.per_sample, defaults(FilterMode::kSmoother)));
-      for (int e = 0; e < 2; ++e) {
-        const Vec6 base = rms(run, run.per_sample, from[e], to[e]);
-        const Vec6 rf = rms(run, fwd, from[e], to[e]).cwiseQuotient(base);
-        const Vec6 rs = rms(run, smo, from[e], to[e]).cwiseQuotient(base);
-        mean[e] += rf / seeds;
-        worst[e] = worst[e].cwiseMax(rf);
-        mean_smoothed[e] += rs / seeds;
-        worst_smoothed[e] = worst_smoothed[e].cwiseMax(rs);
-      }
-    }
+    const std::vector<WindowRatios> r = window_ratios(
+        flight, clusters, seeds, 6000,
+        {{flight.spin_up_t, flight.spin_up_window_end()}, {flight.kick_t, flight.kick_window_end()}}, true);
+    const Vec6 mean[2] = {r[0].forward.mean, r[1].forward.mean}, worst[2] = {r[0].forward.worst, r[1].forward.worst};
+    const Vec6 mean_smoothed[2] = {r[0].smoothed.mean, r[1].smoothed.mean};
+    const Vec6 worst_smoothed[2] = {r[0].smoothed.worst, r[1].smoothed.worst};
     for (int c = 0; c < 6; ++c) {
       EXPECT_LE(mean[0][c], 1.0) << clusters << " clusters, spin-up, forward, component " << c;
       EXPECT_LE(worst_smoothed[0][c], 1.0) << clusters << " clusters, spin-up, smoother, component " << c;
@@ -226,9 +196,9 @@ TEST(Filter, RaisedCosineEventsStayWithinTheLimitsOnTheMean) {
 TEST(Filter, SigmaStaysHonestThroughEventsOfEitherShape) {
   // Through the spin-up and the kick, smoothstep and raised cosine: the normalised error e /
   // sigma of the event's own alpha (p-dot, q-dot), pooled over 12 seeds and each event's
-  // samples (30 for the spin-up, 40 for the kick), must stay in the band (RMS 0.5-1.25), forward and smoothed. Pooled,
-  // because within one event the smoother's errors are correlated over many samples and one
-  // flight's RMS scatters widely. The smoother's openings persist backward in time as the
+  // samples (30 for the spin-up, 40 for the kick), must stay in the band (RMS
+  // 0.5-1.25), forward and smoothed. Pooled, because within one event the smoother's errors
+  // are correlated over many samples and one flight's RMS scatters widely. The smoother's openings persist backward in time as the
   // forward pass's persist forward: with the forward pass's openings alone the smoother smooths
   // across the steps where the forward filter lagged before its next alarm, and over the
   // raised-cosine kick its q-dot's e / sigma was 1.96-1.98.
@@ -240,7 +210,7 @@ TEST(Filter, SigmaStaysHonestThroughEventsOfEitherShape) {
     flight.spin_up_shape = sh.shape;
     flight.kick_shape = sh.shape;
     const double from[2] = {flight.spin_up_t, flight.kick_t};
-    const double to[2] = {flight.spin_up_t + flight.spin_up_s + 0.005, flight.kick_t + flight.kick_s + 0.005};
+    const double to[2] = {flight.spin_up_window_end(), flight.kick_window_end()};
     const char* event[2] = {"spin-up p-dot", "kick q-dot"};
     for (const int clusters : {1, 2}) {
       double z2[2][2] = {}, n[2][2] = {};  // [forward, smoother][event]
