@@ -2,8 +2,9 @@
 // "Filter", *Smoother*). The forward pass's openings of the process noise persist forward in
 // time (halving per step, up to the sustained crackle's cover); the steps before an alarm,
 // where the lag was building below the alarm point, keep their small Q. The smoother first
-// makes the openings symmetric, o_k <- max(o_k, min(cap_k, o_{k+1} / 2)) per axis, runs the
-// Kalman recursion again with them from the first step of a segment where one grew, and then,
+// lets the openings persist backward in time too, o_k <- max(o_k, min(16 cap_k, o_{k+1} / 2))
+// per axis (kBackwardCover below), runs the Kalman recursion again with them from the first
+// step of a segment where one grew, and then,
 // for step k followed by step k+1 (transition F over dt_{k+1}, process noise Q(dt_{k+1},
 // q_{k+1}) with those openings):
 //   x-_{k+1} = F x_k,  P-_{k+1} = F P_k F^T + Q,  C = P_k F^T (P-_{k+1})^-1,
@@ -23,6 +24,18 @@ namespace {
 
 using StateVec = RateFilter::StateVec;
 using StateMat = RateFilter::StateMat;
+
+/// Backward, an opening persists up to this multiple of the forward pass's cap c^2 dt / q: the
+/// cover of 4 times the sustained crackle c (1.2e12 rad/s^5 at the default), which is what a
+/// minimum-jerk spin-up of the design's size sustains (its crackle is a ramp between
+/// +-360 dw / T^4 = 2.3e12, 1.3e12 RMS). Forward, a larger cap costs the filtering after every
+/// event (the forward pass must claim it back with the samples it has, estimators.md section
+/// 7); backward it costs little: on 24 seeds (5000-5023, not the tests'), 1 / 2 clusters, the
+/// smoothed p-dot over a minimum-jerk spin-up went from 0.96 / 0.85 of per-sample on the mean
+/// (worst 1.19 / 1.02) to 0.74 / 0.75 (worst 0.90 / 0.88), over a smoothstep from 0.53 / 0.54 to
+/// 0.57 / 0.58. 64 (the peak's cover) gives the minimum-jerk worst flight 0.91 / 0.89 and the
+/// smoothstep 0.60 / 0.61.
+constexpr double kBackwardCover = 16.0;
 
 /// C = P F^T (P-)^-1 from the scaled system D P- D (D^-1 C^T) = D F P, D = diag(P-)^-1/2.
 StateMat smoother_gain(const StateMat& p, const StateMat& f, const StateMat& p_pred) {
@@ -51,12 +64,13 @@ const FilteredEstimate& RtsSmoother::add(const Estimate& measurement) {
 std::vector<FilteredEstimate> RtsSmoother::smooth() {
   const std::size_t n = steps_.size();
   // The forward pass's openings, persisting backward in time as they persist forward: halving
-  // per step, never above the sustained crackle's cover (a larger opening stays in its step).
+  // per step, never above kBackwardCover times the sustained crackle's cover (a larger opening
+  // stays in its step).
   std::vector<Vec3> opening(n);
   for (std::size_t i = n; i-- > 0;) {
     opening[i] = steps_[i].opening;
     if (i + 1 < n && !steps_[i + 1].reset)
-      opening[i] = opening[i].cwiseMax((0.5 * opening[i + 1]).cwiseMin(steps_[i].persist_cap));
+      opening[i] = opening[i].cwiseMax((0.5 * opening[i + 1]).cwiseMin(kBackwardCover * steps_[i].persist_cap));
   }
   const auto q_of = [&](std::size_t i) {
     return steps_[i].q.cwiseQuotient(steps_[i].opening).cwiseProduct(opening[i]);

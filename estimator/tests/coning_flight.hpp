@@ -33,15 +33,17 @@ inline double smooth(double u) { return u <= 0.0 ? 0.0 : (u >= 1.0 ? 1.0 : u * u
 inline double smooth_rate(double u) { return u <= 0.0 || u >= 1.0 ? 0.0 : 6.0 * u * (1.0 - u); }
 
 /// The shape of a change from 0 to 1 over u in [0, 1]: the smoothstep (constant snap between
-/// its ends), a constant rate of change, or a raised cosine (1 - cos(pi u)) / 2, whose crackle
-/// pi^4 / 2 is sustained through the change.
-enum class Shape { kSmoothstep, kLinear, kRaisedCosine };
+/// its ends), a constant rate of change, a raised cosine (1 - cos(pi u)) / 2, whose crackle
+/// pi^4 / 2 is sustained through the change, or the minimum-jerk quintic 10u^3 - 15u^4 + 6u^5
+/// (no jerk step at its ends; its crackle 720u - 360 reaches 360).
+enum class Shape { kSmoothstep, kLinear, kRaisedCosine, kQuintic };
 inline double shaped(Shape s, double u) {
   if (u <= 0.0) return 0.0;
   if (u >= 1.0) return 1.0;
   switch (s) {
     case Shape::kLinear: return u;
     case Shape::kRaisedCosine: return 0.5 * (1.0 - std::cos(std::numbers::pi * u));
+    case Shape::kQuintic: return u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
     case Shape::kSmoothstep: break;
   }
   return smooth(u);
@@ -51,6 +53,7 @@ inline double shaped_rate(Shape s, double u) {
   switch (s) {
     case Shape::kLinear: return 1.0;
     case Shape::kRaisedCosine: return 0.5 * std::numbers::pi * std::sin(std::numbers::pi * u);
+    case Shape::kQuintic: return 30.0 * u * u * (1.0 - u) * (1.0 - u);
     case Shape::kSmoothstep: break;
   }
   return smooth_rate(u);

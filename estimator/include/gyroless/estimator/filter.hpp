@@ -8,9 +8,10 @@
 // driven by white angular crackle (the snap is a random walk) and fed with each estimate and
 // its covariance as a measurement of (w, alpha), carries the information of many samples into
 // each output. RateFilter is the causal (forward) filter: one output per input, usable live.
-// RtsSmoother runs the same filter forward over a whole recording, keeps every step, makes the
-// forward pass's openings of the process noise symmetric in time, filters again where they
-// grew and runs the Rauch-Tung-Striebel backward pass (post-flight analysis, replay only).
+// RtsSmoother runs the same filter forward over a whole recording, keeps every step, lets the
+// forward pass's openings of the process noise persist backward in time too, filters again
+// where they grew and runs the Rauch-Tung-Striebel backward pass (post-flight analysis, replay
+// only).
 //
 // RateFilter::update() allocates nothing and throws nothing.
 #pragma once
