@@ -22,6 +22,11 @@ add_library(gyroless_calibration
   src/recording.cpp
   src/sha256.cpp
   src/solver.cpp          # every Ceres AutoDiff residual (slow to compile): keep them here
+  src/fit_blocks.cpp      # the fit's parts (fit_pass.hpp): whitened blocks, start values,
+  src/fit_start.cpp       # parameter names, observability and results
+  src/fit_columns.cpp
+  src/fit_observability.cpp
+  src/fit_results.cpp
   src/model_check.cpp     # the fit's residual structure against each channel's noise
   src/report.cpp
   src/simulate.cpp)
@@ -37,10 +42,6 @@ get_target_property(_ceres_inc Ceres::ceres INTERFACE_INCLUDE_DIRECTORIES)
 if(_ceres_inc)
   target_include_directories(gyroless_calibration SYSTEM PRIVATE ${_ceres_inc})
 endif()
-
-# GCC 12 at -O2 reports a false -Wnull-dereference inside Eigen's reductions once Ceres' Jet
-# templates are inlined (Eigen/src/Core/Redux.h); only for this file.
-set_source_files_properties(src/solver.cpp PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
 
 add_library(gyroless_calibration_cli STATIC src/cli.cpp)
 target_link_libraries(gyroless_calibration_cli
