@@ -2,7 +2,7 @@
 add_library(gyroless_hil src/scenario.cpp src/output.cpp src/simulate_command.cpp
   src/csv_table.cpp src/compare.cpp src/compare_format.cpp src/compare_command.cpp src/capture.cpp
   src/plot.cpp src/process.cpp src/progress.cpp src/pacing.cpp src/replay_command.cpp
-  src/can_sink.cpp src/study_command.cpp src/fault.cpp src/fault_bound.cpp src/run_command.cpp
+  src/can_sink.cpp src/study_command.cpp src/fault.cpp src/fault_bound.cpp src/run_command.cpp src/run_live.cpp
   src/run_checks.cpp)
 target_compile_definitions(gyroless_hil PRIVATE GYROLESS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_library(gyroless::hil ALIAS gyroless_hil)
