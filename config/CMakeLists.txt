@@ -1,5 +1,5 @@
 # gyroless::config: the TOML configuration file (docs/configuration.md) -> gyroless::Config.
-add_library(gyroless_config src/config.cpp src/fdir.cpp src/filter.cpp)
+add_library(gyroless_config src/config.cpp src/can.cpp src/cluster.cpp src/fdir.cpp src/filter.cpp)
 add_library(gyroless::config ALIAS gyroless_config)
 target_include_directories(gyroless_config PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)

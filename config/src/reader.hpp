@@ -432,7 +432,13 @@ class TableReader {
 };
 
 /// Table parsers that live in files of their own.
+void parse_can(TableReader& r, Config& cfg);     // can.cpp
 void parse_fdir(TableReader& r, Config& cfg);    // fdir.cpp
 void parse_filter(TableReader& r, Config& cfg);  // filter.cpp
+/// The ADC keys, in [can] (the defaults) or in a [[cluster]] (its overrides; can.cpp).
+void parse_adc(TableReader& r, AdcConfig& adc);
+/// The [[cluster]] array (cluster.cpp); `cfg.can` holds the ADC defaults, so [can] is parsed
+/// first.
+void parse_clusters(Context& ctx, const toml::array& array, Pos array_pos, Config& cfg);
 
 }  // namespace gyroless::config_detail
