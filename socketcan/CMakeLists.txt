@@ -3,7 +3,7 @@
 # recvmmsg, bounded ENOBUFS retry, link-state queries. Used by gyrolessd's live mode and the
 # HIL tools. The frame conversion is can-protocol's socketcan.hpp. unique_fd.hpp: an owned
 # descriptor (the interface queries' control socket, the daemon's signalfd/epoll/timerfds).
-add_library(gyroless_socketcan src/socket.cpp)
+add_library(gyroless_socketcan src/socket.cpp src/link.cpp src/send.cpp)
 add_library(gyroless::socketcan ALIAS gyroless_socketcan)
 target_include_directories(gyroless_socketcan PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)

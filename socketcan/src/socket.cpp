@@ -1,5 +1,8 @@
-// gyroless::socketcan implementation. See socket.hpp.
+// gyroless::socketcan: opening a socket (its options, filters, timestamps and buffers) and
+// receiving on it; the interface queries are link.cpp, sending send.cpp. See socket.hpp.
 #include "gyroless/socketcan/socket.hpp"
+
+#include "socket_internal.hpp"
 
 #include "gyroless/can/socketcan.hpp"
 #include "gyroless/socketcan/unique_fd.hpp"
@@ -25,38 +28,13 @@
 #include <utility>
 
 namespace gyroless::socketcan {
+
+using namespace internal;
+
 namespace {
 
 constexpr std::size_t kMaxBatch = 1024;
 constexpr std::size_t kMaxFilters = 512;  // CAN_RAW_FILTER_MAX
-
-// Copies the name into ifr_name; false when it does not fit (IFNAMSIZ includes the NUL).
-bool set_ifr_name(ifreq& ifr, std::string_view iface) noexcept {
-  if (iface.empty() || iface.size() >= IFNAMSIZ) return false;
-  std::memset(&ifr, 0, sizeof ifr);
-  std::memcpy(ifr.ifr_name, iface.data(), iface.size());
-  return true;
-}
-
-// A control socket for interface ioctls that works without AF_CAN in the kernel.
-UniqueFd control_socket() noexcept {
-  return UniqueFd(::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0));
-}
-
-std::int64_t to_ns(const timespec& ts) noexcept {
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
-}
-
-std::int64_t monotonic_ns() noexcept {
-  timespec ts{};
-  ::clock_gettime(CLOCK_MONOTONIC, &ts);
-  return to_ns(ts);
-}
-
-Error make_error(std::string_view iface, std::string operation, int errnum,
-                 std::string detail = {}) {
-  return Error{std::string(iface), std::move(operation), errnum, std::move(detail)};
-}
 
 bool setopt_int(int fd, int level, int name, int value) noexcept {
   return ::setsockopt(fd, level, name, &value, sizeof value) == 0;
@@ -96,65 +74,6 @@ std::vector<can_filter> build_filters(std::span<const Filter> filters) {
     out.push_back(k);
   }
   return out;
-}
-
-std::optional<int> interface_index(std::string_view iface, Error* error) {
-  ifreq ifr{};
-  if (!set_ifr_name(ifr, iface)) {
-    if (error != nullptr) {
-      *error = make_error(iface, "", 0,
-                          iface.empty() ? "empty interface name"
-                                        : "interface name longer than " +
-                                              std::to_string(IFNAMSIZ - 1) + " characters");
-    }
-    return std::nullopt;
-  }
-  const UniqueFd ctl = control_socket();
-  if (ctl.get() < 0) {
-    if (error != nullptr) *error = make_error(iface, "socket(AF_UNIX)", errno);
-    return std::nullopt;
-  }
-  if (::ioctl(ctl.get(), SIOCGIFINDEX, &ifr) != 0) {
-    const int e = errno;
-    if (error != nullptr) {
-      *error = make_error(iface, "ioctl(SIOCGIFINDEX)", e,
-                          e == ENODEV ? "no such network interface" : "");
-    }
-    return std::nullopt;
-  }
-  return ifr.ifr_ifindex;
-}
-
-LinkState query_link(std::string_view iface) noexcept {
-  LinkState s;
-  ifreq ifr{};
-  if (!set_ifr_name(ifr, iface)) {
-    s.errnum = EINVAL;
-    return s;
-  }
-  const UniqueFd ctl = control_socket();
-  if (ctl.get() < 0) {
-    s.errnum = errno;
-    return s;
-  }
-  if (::ioctl(ctl.get(), SIOCGIFINDEX, &ifr) != 0) {
-    s.errnum = errno;
-    return s;
-  }
-  s.exists = true;
-  s.ifindex = ifr.ifr_ifindex;
-  if (::ioctl(ctl.get(), SIOCGIFFLAGS, &ifr) != 0) {
-    s.errnum = errno;
-    return s;
-  }
-  const auto flags = static_cast<unsigned>(static_cast<unsigned short>(ifr.ifr_flags));
-  s.up = (flags & IFF_UP) != 0;
-  s.running = (flags & IFF_RUNNING) != 0;
-  if (::ioctl(ctl.get(), SIOCGIFMTU, &ifr) == 0) s.mtu = ifr.ifr_mtu;
-  if (::ioctl(ctl.get(), SIOCGIFHWADDR, &ifr) == 0) {
-    s.is_can = ifr.ifr_hwaddr.sa_family == ARPHRD_CAN;
-  }
-  return s;
 }
 
 Socket::~Socket() { close(); }
@@ -432,96 +351,6 @@ int Socket::take_socket_error() noexcept {
   socklen_t len = sizeof err;
   if (::getsockopt(fd_, SOL_SOCKET, SO_ERROR, &err, &len) != 0) return errno;
   return err;
-}
-
-namespace {
-
-/// A refused send: ENOBUFS / EAGAIN are a full queue (retry), anything else an error.
-SendResult refused(int e) noexcept {
-  SendResult r;
-  r.errnum = e;
-  r.status = (e == ENOBUFS || e == EAGAIN || e == EWOULDBLOCK) ? SendStatus::kWouldBlock
-                                                               : SendStatus::kError;
-  return r;
-}
-
-}  // namespace
-
-SendResult Socket::send(const can::Frame& frame) noexcept {
-  if (fd_ < 0) return refused(EBADF);
-  const canfd_frame raw = can::to_socketcan(frame);
-  const std::size_t size = frame.fd ? CANFD_MTU : CAN_MTU;
-  const ssize_t n = ::send(fd_, &raw, size, MSG_DONTWAIT | MSG_NOSIGNAL);
-  if (n == static_cast<ssize_t>(size)) return SendResult{};
-  return refused(n < 0 ? errno : EIO);
-}
-
-SendManyResult Socket::send_many(std::span<const can::Frame> frames) noexcept {
-  SendManyResult r;
-  if (frames.empty()) return r;
-  if (fd_ < 0) {
-    r.failure = refused(EBADF);
-    return r;
-  }
-  std::array<canfd_frame, kSendBatch> raw;
-  std::array<iovec, kSendBatch> iov;
-  std::array<mmsghdr, kSendBatch> msgs;
-  while (r.sent < frames.size()) {
-    const std::size_t n = std::min(kSendBatch, frames.size() - r.sent);
-    for (std::size_t i = 0; i < n; ++i) {
-      const can::Frame& f = frames[r.sent + i];
-      raw[i] = can::to_socketcan(f);
-      iov[i] = iovec{&raw[i], f.fd ? CANFD_MTU : CAN_MTU};
-      msgs[i] = mmsghdr{};
-      msgs[i].msg_hdr.msg_iov = &iov[i];
-      msgs[i].msg_hdr.msg_iovlen = 1;
-    }
-    // After a partial send the kernel drops the next message's error; the next call, which
-    // starts at that message, reports it.
-    const int k = ::sendmmsg(fd_, msgs.data(), static_cast<unsigned>(n), MSG_DONTWAIT | MSG_NOSIGNAL);
-    if (k <= 0) {
-      r.failure = refused(k < 0 ? errno : EAGAIN);
-      return r;
-    }
-    for (int i = 0; i < k; ++i) {
-      if (msgs[static_cast<std::size_t>(i)].msg_len != iov[static_cast<std::size_t>(i)].iov_len) {
-        r.sent += static_cast<std::size_t>(i);
-        r.failure = refused(EIO);
-        return r;
-      }
-    }
-    r.sent += static_cast<std::size_t>(k);
-  }
-  return r;
-}
-
-SendResult Socket::send_with_retry(const can::Frame& frame,
-                                   std::chrono::nanoseconds budget) noexcept {
-  SendResult r = send(frame);
-  if (r.status != SendStatus::kWouldBlock || budget.count() <= 0) return r;
-  const std::int64_t deadline = monotonic_ns() + budget.count();
-  std::uint32_t retries = 0;
-  for (;;) {
-    const std::int64_t left = deadline - monotonic_ns();
-    if (left <= 0) break;
-    // POLLOUT reports send-buffer space; ENOBUFS comes from the device queue, which poll
-    // does not see, so a POLLOUT that is already true is followed by a short back-off.
-    pollfd p{fd_, POLLOUT, 0};
-    timespec ts{static_cast<time_t>(left / 1'000'000'000), static_cast<long>(left % 1'000'000'000)};
-    const int ready = ::ppoll(&p, 1, &ts, nullptr);
-    if (ready > 0 && retries > 0) {
-      const std::int64_t nap = std::min<std::int64_t>(deadline - monotonic_ns(), 20'000);
-      if (nap > 0) {
-        timespec ns{0, static_cast<long>(nap)};
-        ::nanosleep(&ns, nullptr);
-      }
-    }
-    ++retries;
-    r = send(frame);
-    if (r.status != SendStatus::kWouldBlock) break;
-  }
-  r.retries = retries;
-  return r;
 }
 
 }  // namespace gyroless::socketcan
