@@ -36,6 +36,9 @@
 // whose innovation only -w explains (the filter's rate has the wrong sign) restarts it.
 #include "gyroless/estimator/filter.hpp"
 
+#include "filter_measurement.hpp"
+#include "filter_model.hpp"
+
 #include "gyroless/core/chi2.hpp"
 
 #include <Eigen/Cholesky>
@@ -50,30 +53,6 @@ namespace gyroless {
 
 namespace {
 
-using StateVec = RateFilter::StateVec;
-using StateMat = RateFilter::StateMat;
-
-constexpr int kPhi = 0, kW = 1, kAlpha = 4;
-constexpr int kTop = kFilterTopOrder;
-/// The state index of derivative order l (1: w ... kTop) on body axis a.
-constexpr int at_order(int l, int a) noexcept { return 1 + 3 * (l - 1) + a; }
-/// dt^m / m!, m = 0 .. kTop.
-std::array<double, kTop + 1> taylor(double dt) noexcept {
-  std::array<double, kTop + 1> c{};
-  c[0] = 1.0;
-  for (int m = 1; m <= kTop; ++m) c[static_cast<std::size_t>(m)] = c[static_cast<std::size_t>(m - 1)] * dt / m;
-  return c;
-}
-/// Every off-diagonal entry of F(dt), F(to, from) = dt^m / m!: on each axis's chain, order l
-/// gains order l + m; phi gains each order of the x axis. fn(to, from, m), constant bounds, so
-/// the loops unroll where fn is inlined.
-template <typename Fn>
-void for_each_chain_term(Fn&& fn) noexcept {
-  for (int l = 1; l <= kTop; ++l) fn(kPhi, at_order(l, 0), l);
-  for (int a = 0; a < 3; ++a)
-    for (int l = 1; l < kTop; ++l)
-      for (int m = 1; l + m <= kTop; ++m) fn(at_order(l, a), at_order(l + m, a), m);
-}
 /// Largest opening of the process noise, as a power of 2 (2^56 ~ 7e16: from a steady state it
 /// lets alpha jump by 10^6 rad/s^2 in one 0.5 ms step; beyond that the filter restarts from
 /// the estimate).
@@ -89,125 +68,6 @@ constexpr double kOpenedAxisNis = 0.5;
 /// on the worst seed (2 clusters), the filter lagging for 5 steps before it opened; with the
 /// drift, 1.10x (0.65: 1.10x; 0.85: 1.05-1.10x). The steady state is unchanged (within 0.003).
 constexpr double kDriftMemory = 0.75;
-
-Vec6 measurement_of(const Estimate& m) noexcept {
-  Vec6 z;
-  z << m.w, m.alpha;
-  return z;
-}
-
-Mat6 symmetric(const Mat6& c) noexcept { return 0.5 * (c + c.transpose()); }
-
-/// The measurement covariance the filter fuses with: the part of the estimate's covariance
-/// that is new at every sample (noise, quantisation). The static part (Estimate::cov_static)
-/// is not: where it is common to consecutive samples the filter cannot tell it from motion,
-/// and where it is not (at 2 kHz on a 1 kHz drive, consecutive samples see the vibrators'
-/// Coriolis signal with opposite signs, so a share of it alternates, and its angular
-/// acceleration is not the derivative of its rate) it contradicts the motion model. Fused as
-/// white noise it was averaged away on paper, and the filter integrated the static error of
-/// alpha into the rate. Fused as what it is, it is added to the output's covariance
-/// (RateFilter::output); where it is large (uncalibrated sensors) the innovations say so, the
-/// filter opens, and its output follows the per-sample estimates with their sigma.
-/// At least a thousandth of the whole covariance: a sensor model without noise has no
-/// uncorrelated part, and its estimates are then all static (the filter opens and follows
-/// them). cov - cov_static is positive semi-definite as the estimators make it (GLS's exact
-/// split is a sandwich of u W^2, its carried split a scaled copy of one, ML's a multiple of
-/// cov, and fusion and averaging keep that), so the floor makes it definite; where a variance
-/// of it is not positive all the same (an input from elsewhere), the whole covariance is used.
-constexpr double kWhiteFloor = 1e-3;
-Mat6 fused_covariance(const Estimate& m) noexcept {
-  if (!m.has_static()) return symmetric(m.cov);
-  const Mat6 white = symmetric((1.0 + kWhiteFloor) * m.cov - m.cov_static);
-  return (white.diagonal().array() > 0.0).all() ? white : symmetric(m.cov);
-}
-
-/// One axis's whitened (w_a, alpha_a) innovation v = L^-1 nu (L the Cholesky factor of its
-/// 2x2 block of S), in closed form: it is computed every step. False where that block is not
-/// positive definite.
-bool axis_innovation(const StateMat& p_pred, const Mat6& r, const Vec6& z, const StateVec& x_pred, int a,
-                     Eigen::Vector2d& v) noexcept {
-  const int iw = kW + a, ia = kAlpha + a;
-  const double s11 = p_pred(iw, iw) + r(a, a);
-  const double s12 = p_pred(iw, ia) + r(a, 3 + a);
-  const double s22 = p_pred(ia, ia) + r(3 + a, 3 + a);
-  if (!(s11 > 0.0)) return false;
-  const double l11 = std::sqrt(s11), l21 = s12 / l11, d = s22 - l21 * l21;
-  if (!(d > 0.0)) return false;
-  v[0] = (z[a] - x_pred[iw]) / l11;
-  v[1] = (z[3 + a] - x_pred[ia] - l21 * v[0]) / std::sqrt(d);
-  return true;
-}
-
-/// b := L^-1 b, L the lower triangle of a Cholesky factorisation's matrixLLT().
-template <int Cols>
-void forward_substitute(const Mat6& l, Eigen::Matrix<double, 6, Cols>& b) noexcept {
-  for (int i = 0; i < 6; ++i) {
-    for (int k = 0; k < i; ++k) b.row(i) -= l(i, k) * b.row(k);
-    b.row(i) *= 1.0 / l(i, i);
-  }
-}
-
-/// nu^T S^-1 nu with v = L^-1 nu kept, or +inf when S is not positive definite.
-double mahalanobis(Eigen::LLT<Mat6>& llt, const Mat6& s, const Vec6& nu, Vec6& v) noexcept {
-  llt.compute(s);
-  if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
-  v = nu;
-  forward_substitute(llt.matrixLLT(), v);
-  return v.squaredNorm();
-}
-
-double mahalanobis(const Mat6& s, const Vec6& nu) noexcept {
-  Eigen::LLT<Mat6> llt;
-  Vec6 v;
-  return mahalanobis(llt, s, nu, v);
-}
-
-/// F x over dt, by the chain (transition() is F itself).
-StateVec predict_state(const StateVec& x, double dt) noexcept {
-  const auto c = taylor(dt);
-  StateVec out = x;
-  for_each_chain_term([&](int to, int from, int m) { out[to] += c[static_cast<std::size_t>(m)] * x[from]; });
-  return out;
-}
-
-/// F P F^T over dt: A = P F^T by columns of the chain (column i of P F^T is the sum over j of
-/// F(i, j) P.col(j), contiguous in Eigen's column-major storage), then F A by rows on the
-/// lower triangle; the upper triangle is its mirror (symmetric by construction).
-StateMat predict_covariance(const StateMat& p, double dt) noexcept {
-  const auto c = taylor(dt);
-  StateMat a = p;
-  for_each_chain_term([&](int to, int from, int m) { a.col(to) += c[static_cast<std::size_t>(m)] * p.col(from); });
-  // Rows, on the lower triangle only (columns 0 .. the row's own index): a chain term adds
-  // a row of a higher index, whose entries there are all computed.
-  StateMat b = a;
-  for_each_chain_term([&](int to, int from, int m) {
-    b.row(to).head(to + 1) += c[static_cast<std::size_t>(m)] * a.row(from).head(to + 1);
-  });
-  b.triangularView<Eigen::StrictlyUpper>() = b.transpose();
-  return b;
-}
-
-/// Which body axis each state is on (phi, the integral of p, is on x's chain).
-constexpr int axis_of(int i) noexcept { return i == kPhi ? 0 : (i - 1) % 3; }
-
-/// Q with axis a's chain scaled by o[a] (Q is zero across axes).
-StateMat opened(const StateMat& q, const Vec3& o) noexcept {
-  StateMat out = q;
-  for (int j = 0; j < kFilterStates; ++j)
-    for (int i = 0; i < kFilterStates; ++i) out(i, j) *= o[axis_of(i)];
-  return out;
-}
-
-/// The measurement with the opposite global sign of w: (-w, alpha), and the cross covariance
-/// of w and alpha flipped with it.
-void flip_cross(Mat6& r) noexcept {
-  r.topRightCorner<3, 3>() = -r.topRightCorner<3, 3>();
-  r.bottomLeftCorner<3, 3>() = -r.bottomLeftCorner<3, 3>();
-}
-void flip_sign(Vec6& z, Mat6& r) noexcept {
-  z.head<3>() = -z.head<3>();
-  flip_cross(r);
-}
 
 }  // namespace
 
