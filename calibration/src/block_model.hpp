@@ -9,6 +9,7 @@
 
 #include <Eigen/Geometry>
 
+#include <cmath>
 #include <cstddef>
 
 namespace gyroless::calibration::fit {

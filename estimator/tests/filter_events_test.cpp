@@ -157,8 +157,10 @@ TEST(Filter, SustainedCrackleEventsStayWithinTheLimitsOnTheMean) {
   // issue's limit for the spin-up on the mean over the seeds forward, and on every flight
   // smoothed (the smoother's openings persist backward in time too, up to 16 times the forward
   // cover: with the forward pass's openings alone the raised cosine reached 1.08x, and with the
-  // forward cover backward the quintic 1.2x); the kick's 1.5x on every flight, forward and
-  // smoothed; and the quiet axes filtering through both events.
+  // forward cover backward the quintic 1.38x / 1.22x with 1 / 2 clusters); the kick's 1.5x on
+  // every flight, forward and smoothed; and the quiet axes filtering through both events. The
+  // smoothed minimum-jerk spin-up's worst flight here is at 0.99 (1 cluster; 0.90 on the 24
+  // seeds it was chosen on): the thinnest margin of these assertions.
   const struct { const char* name; Shape shape; } shapes[] = {{"raised-cosine", Shape::kRaisedCosine},
                                                               {"minimum-jerk", Shape::kQuintic}};
   for (const auto& sh : shapes) {
@@ -213,8 +215,8 @@ TEST(Filter, SigmaStaysHonestThroughEventsOfEachShape) {
   // The forward filter through a minimum-jerk kick is only held above 0.5: the kick's first
   // sample already has q-dot 12 rad/s^2 (1.6 per-sample sigmas) off the model's prediction,
   // which no test of one innovation can see, so the filter reports its steady sigma (2.4-3.2)
-  // there on every seed, and that one step takes the pooled e / sigma from about 1.05 to 1.3
-  // (docs/estimators.md section 7).
+  // there on every seed: that step, with one or two where the opening had decayed, takes the
+  // pooled e / sigma from 1.04-1.06 to 1.32-1.36 (docs/estimators.md section 7).
   const struct { const char* name; Shape shape; bool forward_kick_held; } shapes[] = {
       {"smoothstep", Shape::kSmoothstep, true},
       {"raised cosine", Shape::kRaisedCosine, true},
