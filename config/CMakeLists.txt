@@ -11,7 +11,10 @@ target_link_libraries(gyroless_config
 gyroless_target_defaults(gyroless_config)
 
 if(GYROLESS_BUILD_TESTS)
-  gyroless_add_test(config_test LABELS unit SOURCES tests/config_test.cpp LIBS gyroless::config)
+  gyroless_add_test(config_test LABELS unit
+    SOURCES tests/config_test.cpp tests/config_can_test.cpp tests/config_live_test.cpp
+            tests/config_filter_fdir_test.cpp
+    LIBS gyroless::config)
   target_compile_definitions(config_test PRIVATE
     GYROLESS_EXAMPLE_CONFIG="${CMAKE_CURRENT_SOURCE_DIR}/examples/gyroless.toml")
 endif()
