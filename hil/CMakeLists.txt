@@ -61,7 +61,8 @@ if(GYROLESS_BUILD_TESTS)
                        PROPERTIES LABELS "integration" TIMEOUT 300)
   gyroless_add_test(hil_test LABELS unit SOURCES tests/hil_test.cpp
     LIBS gyroless::hil tomlplusplus::tomlplusplus)
-  gyroless_add_test(hil_compare_test LABELS unit SOURCES tests/compare_test.cpp
+  gyroless_add_test(hil_compare_test LABELS unit
+    SOURCES tests/compare_test.cpp tests/compare_input_test.cpp tests/compare_command_test.cpp
     LIBS gyroless::hil)
   gyroless_add_test(hil_pacing_test LABELS unit SOURCES tests/pacing_test.cpp
     LIBS gyroless::hil)
