@@ -54,6 +54,7 @@ gyroless_target_defaults(gyroless_can)
 if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(can_test LABELS unit
     SOURCES tests/crc_test.cpp tests/sample_test.cpp tests/intake_test.cpp
+            tests/intake_reject_test.cpp tests/intake_sequence_test.cpp
             tests/output_test.cpp tests/candump_test.cpp tests/socketcan_test.cpp
     LIBS gyroless::can)
   # Own binary: it replaces the global operator new to count allocations.
