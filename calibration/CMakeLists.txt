@@ -58,7 +58,7 @@ install(TARGETS gyroless-cal RUNTIME DESTINATION bin COMPONENT tools)  # package
 
 if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(calibration_io_test LABELS unit
-    SOURCES tests/io_test.cpp
+    SOURCES tests/io_test.cpp tests/recording_io_test.cpp
     LIBS gyroless::calibration)
   # Own binary: it replaces the global operator new to count allocations.
   gyroless_add_test(calibration_no_alloc_test LABELS unit
