@@ -214,7 +214,7 @@ TEST(Filter, SigmaStaysHonestThroughEventsOfEachShape) {
   // e / sigma was 1.96-1.98.
   // The forward filter through a minimum-jerk kick is only held above 0.5: the kick's first
   // sample already has q-dot 12 rad/s^2 (1.6 per-sample sigmas) off the model's prediction,
-  // which no test of one innovation can see, so the filter reports its steady sigma (2.4-3.2)
+  // which no test of one innovation can see, so the filter reports a sigma of 2.4-4.3
   // there on every seed: that step, with one or two where the opening had decayed, takes the
   // pooled e / sigma from 1.04-1.06 to 1.32-1.36 (docs/estimators.md section 7).
   const struct { const char* name; Shape shape; bool forward_kick_held; } shapes[] = {
