@@ -15,10 +15,6 @@ const char kAxis[3] = {'x', 'y', 'z'};
 Columns columns_of(const TestPlan& plan, Params& p, const Layout& layout) {
   const std::size_t nm = plan.mounts.size();
   const std::size_t ns = plan.segments.size();
-  const std::vector<double>& group_tilt = layout.group_tilt;
-  const std::vector<bool>& fit_tilt = layout.fit_tilt;
-  const std::vector<bool>& held = layout.held;
-  const std::vector<bool>& fit_rate = layout.fit_rate;
   Columns out;
   std::vector<double*>& var = out.blocks;
   std::vector<Column>& cols = out.names;
@@ -52,10 +48,10 @@ Columns columns_of(const TestPlan& plan, Params& p, const Layout& layout) {
                                 j + 1),
                     fmt::format("add rotating segments on a mount whose table axis is across the "
                                 "cluster {} axis", kAxis[j])});
-  for (std::size_t g = 0; g < group_tilt.size(); ++g) {
-    if (!fit_tilt[g]) continue;
+  for (std::size_t g = 0; g < layout.group_tilt.size(); ++g) {
+    if (!layout.fit_tilt[g]) continue;
     var.push_back(&p.tilt[g]);
-    cols.push_back({fmt::format("table axis tilt (planned {:.6g} deg)", group_tilt[g] * 180.0 / kPi),
+    cols.push_back({fmt::format("table axis tilt (planned {:.6g} deg)", layout.group_tilt[g] * 180.0 / kPi),
                     "add static positions with the axis tilted, at several table angles"});
   }
   for (std::size_t m = 0; m < nm; ++m) {
@@ -70,14 +66,14 @@ Columns columns_of(const TestPlan& plan, Params& p, const Layout& layout) {
                       "add rotating segments (rate != 0) on this mount"});
   }
   for (std::size_t s = 0; s < ns; ++s) {
-    if (held[s]) continue;
+    if (layout.held[s]) continue;
     var.push_back(&p.theta[s]);
     cols.push_back({fmt::format("table angle of {}", plan.describe_segment(s)),
                     "tilt the table axis (gravity along the axis leaves the table angle "
                     "unobservable)"});
   }
   for (std::size_t s = 0; s < ns; ++s) {
-    if (!fit_rate[s]) continue;
+    if (!layout.fit_rate[s]) continue;
     var.push_back(&p.rate[s]);
     cols.push_back({fmt::format("table rate of {}", plan.describe_segment(s)),
                     "make the segment longer, or record the table encoder"});

@@ -17,10 +17,6 @@ void fill_results(const TestPlan& plan, const std::vector<SegmentStatistics>& da
   const Params& p = pass.params;
   const std::size_t nm = plan.mounts.size();
   const std::size_t ns = plan.segments.size();
-  const std::vector<double>& group_tilt = layout.group_tilt;
-  const std::vector<bool>& fit_tilt = layout.fit_tilt;
-  const std::vector<bool>& held = layout.held;
-  const std::vector<bool>& fit_rate = layout.fit_rate;
   Eigen::Index col = 0;
   for (int i = 0; i < kSensors; ++i) {
     SensorCalibration& sc = out.sensors[static_cast<std::size_t>(i)];
@@ -62,12 +58,12 @@ void fill_results(const TestPlan& plan, const std::vector<SegmentStatistics>& da
     out.spacing_sigma_m[j] = std::sqrt(std::max(0.0, C(col, col)));
     ++col;
   }
-  for (std::size_t g = 0; g < group_tilt.size(); ++g) {
+  for (std::size_t g = 0; g < layout.group_tilt.size(); ++g) {
     TiltFit t;
-    t.planned_rad = group_tilt[g];
+    t.planned_rad = layout.group_tilt[g];
     t.tilt_rad = p.tilt[g];
-    t.fitted = fit_tilt[g];
-    if (fit_tilt[g]) {
+    t.fitted = layout.fit_tilt[g];
+    if (layout.fit_tilt[g]) {
       t.sigma_rad = std::sqrt(std::max(0.0, C(col, col)));
       ++col;
     }
@@ -89,8 +85,8 @@ void fill_results(const TestPlan& plan, const std::vector<SegmentStatistics>& da
   for (std::size_t s = 0; s < ns; ++s) {
     SegmentFit f;
     f.angle_rad = p.theta[s];
-    f.held = held[s];
-    if (!held[s]) {
+    f.held = layout.held[s];
+    if (!layout.held[s]) {
       f.angle_sigma_rad = std::sqrt(std::max(0.0, C(col, col)));
       ++col;
     }
@@ -102,8 +98,8 @@ void fill_results(const TestPlan& plan, const std::vector<SegmentStatistics>& da
     f.encoder_rate_radps = data[s].encoder_rate_radps;
     f.encoder_rate_sigma_radps = data[s].encoder_rate_sigma_radps;
     f.rate_radps = p.rate[s];
-    f.rate_fitted = fit_rate[s];
-    if (fit_rate[s]) {
+    f.rate_fitted = layout.fit_rate[s];
+    if (layout.fit_rate[s]) {
       f.rate_sigma_radps = std::sqrt(std::max(0.0, C(col, col)));
       ++col;
       const double reach = std::abs(p.rate[s] - data[s].rate_radps) * data[s].half_length_s;

@@ -9,6 +9,13 @@
 
 namespace gyroless::calibration::fit {
 
+namespace {
+/// Whether gravity has a part across the table axis that turns with the table (|sin tilt| of
+/// at least 0.2): what fixes a rotating segment's rate, the tilt itself and, on the grid, a
+/// mount's rotation and a segment's angle.
+bool gravity_turns(double tilt_rad) noexcept { return std::abs(std::sin(tilt_rad)) >= 0.2; }
+}  // namespace
+
 Layout layout_of(const TestPlan& plan) {
   const std::size_t nm = plan.mounts.size();
   const std::size_t ns = plan.segments.size();
@@ -20,7 +27,7 @@ Layout layout_of(const TestPlan& plan) {
   l.fit_rate.assign(ns, false);
   for (std::size_t s = 0; s < ns; ++s) {
     const PlanSegment& ps = plan.segments[s];
-    l.fit_rate[s] = !ps.is_static() && std::abs(std::sin(ps.tilt_rad)) >= 0.2;
+    l.fit_rate[s] = !ps.is_static() && gravity_turns(ps.tilt_rad);
     if (!mount_seen[ps.mount]) {
       l.held[s] = true;
       mount_seen[ps.mount] = true;
@@ -37,15 +44,13 @@ Layout layout_of(const TestPlan& plan) {
     l.tilt_group[s] = g;
   }
   l.fit_tilt.resize(l.group_tilt.size());
-  for (std::size_t g = 0; g < l.group_tilt.size(); ++g) l.fit_tilt[g] = std::abs(std::sin(l.group_tilt[g])) >= 0.2;
+  for (std::size_t g = 0; g < l.group_tilt.size(); ++g) l.fit_tilt[g] = gravity_turns(l.group_tilt[g]);
   return l;
 }
 
 Params initial_values(const TestPlan& plan, const std::vector<SegmentStatistics>& data,
                       const std::vector<BlockData>& blocks, const Layout& layout, const Params* warm) {
   const ClusterGeometry& geo = plan.geometry;
-  const std::vector<bool>& held = layout.held;
-  const std::vector<std::size_t>& tilt_group = layout.tilt_group;
   Params p;
   for (int i = 0; i < kSensors; ++i) {
     auto& s = p.s[static_cast<std::size_t>(i)];
@@ -87,15 +92,15 @@ Params initial_values(const TestPlan& plan, const std::vector<SegmentStatistics>
     double c = 0.0;
     for (int i = 0; i < 4; ++i)
       c += block_cost(blocks[s * kSensors + static_cast<std::size_t>(i)], I3, zero3, q, o,
-                      p.spacing.data(), p.tilt[tilt_group[s]], th, 1.0);
+                      p.spacing.data(), p.tilt[layout.tilt_group[s]], th, 1.0);
     return c;
   };
   constexpr int kGrid = 72;
   for (std::size_t m = 0; m < nm && !warm; ++m) {
     std::size_t hs = ns;
     for (std::size_t s = 0; s < ns; ++s)
-      if (held[s] && plan.segments[s].mount == m) hs = s;
-    if (hs == ns || std::abs(std::sin(plan.segments[hs].tilt_rad)) < 0.2) continue;
+      if (layout.held[s] && plan.segments[s].mount == m) hs = s;
+    if (hs == ns || !gravity_turns(plan.segments[hs].tilt_rad)) continue;
     const Mat3 r_nom = plan.mounts[m].table_from_cluster;
     double best = HUGE_VAL;
     std::array<double, 4> best_q = p.q[m];
@@ -113,7 +118,7 @@ Params initial_values(const TestPlan& plan, const std::vector<SegmentStatistics>
   }
   for (std::size_t s = 0; s < ns; ++s) {
     const PlanSegment& ps = plan.segments[s];
-    if (warm || held[s] || data[s].encoder_angle_rad || std::abs(std::sin(ps.tilt_rad)) < 0.2)
+    if (warm || layout.held[s] || data[s].encoder_angle_rad || !gravity_turns(ps.tilt_rad))
       continue;
     double best = HUGE_VAL;
     double best_th = p.theta[s];

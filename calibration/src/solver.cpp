@@ -48,8 +48,6 @@ PassOutput fit_pass(const TestPlan& plan, const std::vector<SegmentStatistics>& 
   Params& p = pass.params;
   const std::size_t nm = plan.mounts.size();
   const std::size_t ns = plan.segments.size();
-  const std::vector<bool>& held = layout.held;
-  const std::vector<bool>& fit_rate = layout.fit_rate;
 
   // ---- problem --------------------------------------------------------------------------
   ceres::Problem::Options po;
@@ -80,7 +78,7 @@ PassOutput fit_pass(const TestPlan& plan, const std::vector<SegmentStatistics>& 
   }
   std::size_t encoder_rates = 0;
   for (std::size_t s = 0; s < ns; ++s) {
-    if (!fit_rate[s] || !data[s].encoder_rate_radps) continue;
+    if (!layout.fit_rate[s] || !data[s].encoder_rate_radps) continue;
     problem.AddResidualBlock(
         new ceres::AutoDiffCostFunction<EncoderRateCost, 1, 1>(new EncoderRateCost{
             *data[s].encoder_rate_radps, data[s].encoder_rate_sigma_radps}),
@@ -92,8 +90,8 @@ PassOutput fit_pass(const TestPlan& plan, const std::vector<SegmentStatistics>& 
     problem.SetManifold(p.o[m].data(), new ceres::SubsetManifold(3, {2}));
   }
   for (std::size_t s = 0; s < ns; ++s) {
-    if (held[s]) problem.SetParameterBlockConstant(&p.theta[s]);
-    if (!fit_rate[s]) problem.SetParameterBlockConstant(&p.rate[s]);
+    if (layout.held[s]) problem.SetParameterBlockConstant(&p.theta[s]);
+    if (!layout.fit_rate[s]) problem.SetParameterBlockConstant(&p.rate[s]);
   }
   for (std::size_t g = 0; g < layout.group_tilt.size(); ++g)
     if (!layout.fit_tilt[g]) problem.SetParameterBlockConstant(&p.tilt[g]);
@@ -154,7 +152,7 @@ PassOutput fit_pass(const TestPlan& plan, const std::vector<SegmentStatistics>& 
   out.samples = total_samples;
   out.chi2 = channel_rms(out.rms_after);
   for (std::size_t s = 0; s < ns; ++s)
-    if (fit_rate[s] && data[s].encoder_rate_radps) {
+    if (layout.fit_rate[s] && data[s].encoder_rate_radps) {
       const double z = (p.rate[s] - *data[s].encoder_rate_radps) / data[s].encoder_rate_sigma_radps;
       out.chi2 += z * z;
     }
