@@ -27,6 +27,7 @@ if(GYROLESS_BUILD_TESTS)
   gyroless_add_test(estimator_test LABELS unit
     SOURCES tests/noise_free_test.cpp tests/statistics_test.cpp tests/fusion_test.cpp
             tests/filter_test.cpp tests/filter_events_test.cpp tests/static_errors_test.cpp
+            tests/static_bias_test.cpp
     LIBS gyroless::estimator)
   # Fault detection: its statistics are internal (src/fdir_tests.hpp).
   gyroless_add_test(estimator_fdir_test LABELS unit SOURCES tests/fdir_test.cpp

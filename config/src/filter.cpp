@@ -24,6 +24,9 @@ void parse_filter(TableReader& r, Config& cfg) {
   if (auto v = r.real("reset_gap_s", Need::kOptional, within(1e-4, 60.0, "s"))) {
     f.reset_gap_s = *v;
   }
+  if (auto v = r.real("static_bias_time_s", Need::kOptional, within(0.0, 10.0, "s"))) {
+    f.static_bias_time_s = *v;
+  }
 }
 
 }  // namespace gyroless::config_detail

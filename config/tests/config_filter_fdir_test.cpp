@@ -27,6 +27,7 @@ TEST(ConfigFilter, OffByDefaultWithTheDocumentedValues) {
   EXPECT_DOUBLE_EQ(f.sustained_crackle_radps5, 3e11);
   EXPECT_DOUBLE_EQ(f.innovation_false_alarm, 1e-4);
   EXPECT_DOUBLE_EQ(f.reset_gap_s, 0.05);
+  EXPECT_DOUBLE_EQ(f.static_bias_time_s, 0.02);
 }
 
 TEST(ConfigFilter, EveryKeyIsRead) {
@@ -36,7 +37,8 @@ TEST(ConfigFilter, EveryKeyIsRead) {
     const Config c = parse_config(std::string(kValid) + "\n[filter]\nmode = \"" + name +
                                       "\"\njerk_radps3 = 2e4\nbandwidth_hz = 25\n"
                                       "sustained_crackle_radps5 = 3e10\n"
-                                      "innovation_false_alarm = 1e-6\nreset_gap_s = 0.2\n",
+                                      "innovation_false_alarm = 1e-6\nreset_gap_s = 0.2\n"
+                                      "static_bias_time_s = 0\n",
                                   "config.toml");
     EXPECT_EQ(c.filter.mode, mode) << name;
     EXPECT_DOUBLE_EQ(c.filter.jerk_radps3, 2e4);
@@ -44,6 +46,7 @@ TEST(ConfigFilter, EveryKeyIsRead) {
     EXPECT_DOUBLE_EQ(c.filter.sustained_crackle_radps5, 3e10);
     EXPECT_DOUBLE_EQ(c.filter.innovation_false_alarm, 1e-6);
     EXPECT_DOUBLE_EQ(c.filter.reset_gap_s, 0.2);
+    EXPECT_DOUBLE_EQ(c.filter.static_bias_time_s, 0.0);
   }
 }
 
@@ -92,6 +95,8 @@ TEST(ConfigFilter, BadValuesNameTheirLine) {
   expect_single(diagnostics_of(base + "innovation_false_alarm = 0.5\n"), 19,
                 "filter.innovation_false_alarm", "0.1");
   expect_single(diagnostics_of(base + "reset_gap_s = 0\n"), 19, "filter.reset_gap_s", "s");
+  expect_single(diagnostics_of(base + "static_bias_time_s = -0.01\n"), 19, "filter.static_bias_time_s",
+                "[0, 10] s");
   const auto unknown = diagnostics_of(base + "gap_s = 1\n");
   ASSERT_EQ(unknown.size(), 1u);
   EXPECT_NE(unknown[0].message.find("reset_gap_s"), std::string::npos) << unknown[0].to_string();

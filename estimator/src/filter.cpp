@@ -31,6 +31,10 @@
 // itself; the other axes keep filtering. An opening persists into the next steps, halving
 // each, but never above what covers the vehicle's sustained crackle c (c^2 dt / q): a jump of
 // the jerk or snap is taken in its step, and the ramp after it is filtered again.
+// The static error of alpha: where the estimates carry a static part, its share in alpha
+// (common to consecutive samples, so the filter would integrate it into the rate) is estimated
+// per axis from the rate's one-signed innovation and taken out of each estimate before it is
+// fused (update_alpha_bias: a first-order loop of time constant static_bias_time_s).
 // Sign: the data of a sign-ambiguous estimate (fixed-only, cos ~ 0) do not tell w from -w, so
 // the filter takes the sign its prediction is nearer; an estimate whose sign is determined and
 // whose innovation only -w explains (the filter's rate has the wrong sign) restarts it.
@@ -68,6 +72,13 @@ constexpr double kOpenedAxisNis = 0.5;
 /// on the worst seed (2 clusters), the filter lagging for 5 steps before it opened; with the
 /// drift, 1.10x (0.65: 1.10x; 0.85: 1.05-1.10x). The steady state is unchanged (within 0.003).
 constexpr double kDriftMemory = 0.75;
+/// The static alpha error's loop runs on an axis opened on less than this share of its recent
+/// steps (a fading mean over static_bias_time_s). Chosen on uncalibrated sensors (the paper's
+/// errors, StaticErrors.TheFilterIsHonestOnUncalibratedSensorsWithGls), where the filter opens
+/// on 94-99 % of the steps: with the loop on every closed step the smoothed r-dot's e / sigma
+/// fell from 0.54-0.59 to 0.40-0.41 (its error smaller, its sigma, with the whole static part,
+/// not), at 0.5 to 0.46-0.48, at 0.25 to 0.51-0.56. Measured in docs/estimators.md section 7.
+constexpr double kBiasOpenShare = 0.25;
 
 }  // namespace
 
@@ -166,7 +177,40 @@ void RateFilter::start(const Vec6& z, const Mat6& r, double t, bool keep_roll) n
   t_ = t;
   opening_ = Vec3::Ones();
   drift_.setZero();
+  if (!keep_roll) {  // a restart keeps them: they belong to the sensors
+    alpha_bias_.setZero();
+    open_share_.setZero();
+  }
   initialised_ = true;
+}
+
+void RateFilter::update_alpha_bias(const Estimate& m, const Vec6& z, const Mat6& r, const StateVec& x_pred,
+                                   const Vec3& opening, double dt) noexcept {
+  // A static error b of the estimates' alpha, integrated through dw/dt = alpha, leaves the
+  // predicted rate ahead of the measured one by b dt / K in the steady state (K the rate's
+  // gain, p_post / r on its axis): the innovation nu_w = z_w - w_pred has mean -b dt / K. The
+  // integral step b <- b - (K / T) nu_w takes out dt / T of what is left of b per step,
+  // whatever the sample rate: a loop with time constant T. That holds where the filter runs
+  // closed: not on a step that opened the axis (its innovation is the motion's lag), and not
+  // on an axis opened on a quarter or more of its recent steps (over T), where the filter
+  // follows the per-sample estimates (uncalibrated sensors): there the bias decays to zero
+  // with the same time constant. Never beyond 4 static sigmas of alpha.
+  const double step = std::min(1.0, dt / options_.static_bias_time_s);
+  for (int a = 0; a < 3; ++a) {
+    const bool opened_now = opening[a] > 1.0;
+    open_share_[a] += step * ((opened_now ? 1.0 : 0.0) - open_share_[a]);
+    if (open_share_[a] >= kBiasOpenShare) {
+      alpha_bias_[a] *= 1.0 - step;
+      continue;
+    }
+    const double r_ww = r(a, a);
+    if (opened_now || !(r_ww > 0.0)) continue;
+    const int iw = kW + a;
+    const double gain = std::clamp(p_(iw, iw) / r_ww, 0.0, 1.0);
+    const double limit = 4.0 * std::sqrt(std::max(0.0, m.cov_static(3 + a, 3 + a)));
+    alpha_bias_[a] = std::clamp(alpha_bias_[a] - gain / options_.static_bias_time_s * (z[a] - x_pred[iw]),
+                                -limit, limit);
+  }
 }
 
 void RateFilter::take_static(const Estimate& m, bool flipped, double dt) noexcept {
@@ -218,6 +262,10 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
 
   Vec6 z = measurement_of(m);
   Mat6 r = fused_covariance(m);
+  // The static error of alpha estimated so far, out of the measurement (its sign does not
+  // depend on the rate's, so before any flip).
+  const bool with_bias = initialised_ && m.has_static() && options_.static_bias_time_s > 0.0;
+  if (with_bias) z.tail<3>() -= alpha_bias_;
   const bool ambiguous = (m.flags & kFlagSignAmbiguous) != 0;
   if (!initialised_) {
     start(z, r, m.t, false);
@@ -387,6 +435,7 @@ FilteredEstimate RateFilter::update(const Estimate& m) noexcept {
   for (int j = 0; j < kFilterStates; ++j)
     for (int i = j; i < kFilterStates; ++i) p_(i, j) = p_pred(i, j) - w.col(i).dot(w.col(j));
   p_.triangularView<Eigen::StrictlyUpper>() = p_.transpose();
+  if (with_bias) update_alpha_bias(m, z, r, x_pred, opening, dt);
   t_ = m.t;
   take_static(m, flipped(), dt);
   step_ = StepInfo{m.t, false, dt, opening, z, r};

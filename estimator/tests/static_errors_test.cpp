@@ -322,7 +322,10 @@ TEST(StaticErrors, TheFilterIsHonestOnUncalibratedSensorsWithGls) {
   // and r, 7-11 on p. The spread's standard error here is that of few independent draws per
   // flight: the band, 0.5-1.25, holds it. The static errors are far above the noise
   // here and contradict the motion model (their alpha is not the derivative of their rate),
-  // so the filter opens and follows the per-sample estimates, and says so.
+  // so the filter opens and follows the per-sample estimates, and says so. The thinnest margin
+  // is the smoothed r-dot's e / sigma, 0.51-0.56 (its sigma has the whole static part, and
+  // the static alpha error's loop takes a little of the error out before the filter opens
+  // the axis for good; filter.cpp, kBiasOpenShare).
   const test::Flight flight;
   for (const int clusters : {1, 2}) {
     Vec6 z2f = Vec6::Zero(), z2s = Vec6::Zero();
@@ -363,8 +366,9 @@ TEST(StaticErrors, OnCalibratedSensorsTheFilterStillFiltersAndStaysHonest) {
   // After calibration GLS assumes the fit's residual uncertainty (calibration_file.cpp,
   // residual_uncertainty): here 1e-4 scale and cross-axis. The static part is then small
   // against the noise: the filter keeps its gain on alpha (the 0.55), never makes a
-  // rate worse than per-sample (p's static error is the floor it cannot filter: 0.86-0.88
-  // there), opens rarely, and its sigma is honest. Fused as white noise (cov_static zeroed),
+  // rate worse than per-sample (p's static error is the floor it cannot filter: 0.77-0.80
+  // there on the worst flight, 0.86-0.88 without the loop that takes alpha's static error out,
+  // static_bias_test.cpp), opens rarely, and its sigma is honest. Fused as white noise (cov_static zeroed),
   // p's e / sigma was 1.27-1.45 here.
   test::Sensors sensors;
   sensors.errors.scale_sigma = 1e-4;

@@ -62,6 +62,15 @@ struct FilterOptions {
   /// A gap between usable estimates longer than this restarts the filter (the prediction's
   /// uncertainty is then larger than one measurement's anyway). The roll angle continues.
   double reset_gap_s{0.05};
+  /// The static error of alpha (Estimate::cov_static: the calibration's residual scale factor
+  /// and cross-axis errors times the centripetal terms, accelerometer biases) is common to
+  /// consecutive samples, and the filter would integrate it through dw/dt = alpha into the
+  /// rate. Where the estimates carry a static part, a bias of their alpha is estimated per
+  /// axis from the rate's innovation, which it makes one-signed, and taken out of the
+  /// measurement; its loop closes with this time constant (s; 0: not estimated). It runs
+  /// where the filter runs closed (an axis opened on less than a quarter of its recent
+  /// steps) and stays within 4 static sigmas of alpha (docs/estimators.md section 7).
+  double static_bias_time_s{0.02};
 };
 
 /// The filter's output for one input estimate.
@@ -103,6 +112,9 @@ class RateFilter {
   /// The state after the last update and its covariance.
   const StateVec& state() const noexcept { return x_; }
   const StateMat& covariance() const noexcept { return p_; }
+  /// The static error of the estimates' alpha the filter takes out of them
+  /// (FilterOptions::static_bias_time_s; zero where they carry no static part).
+  const Vec3& alpha_bias() const noexcept { return alpha_bias_; }
 
   /// What one fused step was, for the smoother: the updated state and covariance, the
   /// transition that led to it (over dt, with crackle density q per body axis, opened on the
@@ -140,6 +152,10 @@ class RateFilter {
   void start(const Vec6& z, const Mat6& r, double t, bool keep_roll) noexcept;
   /// The fused estimate's static part (its w's sign as fused) and the roll angle's share.
   void take_static(const Estimate& m, bool flipped, double dt) noexcept;
+  /// One step of the static alpha error's loop (FilterOptions::static_bias_time_s), after the
+  /// update: z and r as fused, x_pred the prediction, opening this step's.
+  void update_alpha_bias(const Estimate& m, const Vec6& z, const Mat6& r, const StateVec& x_pred,
+                         const Vec3& opening, double dt) noexcept;
   FilteredEstimate output(const Estimate& m, std::uint32_t extra_flags, double inflation) const noexcept;
 
   FilterOptions options_;
@@ -163,6 +179,8 @@ class RateFilter {
   StepInfo step_;              // the last fused step's t, reset, dt, opening, z and r (its x, p: x_, p_)
   bool fused_{false};
   Vec3 opening_{Vec3::Ones()}; // the last step's opening of the process noise, per axis
+  Vec3 alpha_bias_{Vec3::Zero()};  // the estimated static error of the estimates' alpha
+  Vec3 open_share_{Vec3::Zero()};  // per axis, the fading share of its steps that opened it
   /// Per body axis (columns), the fading mean of its whitened (w_a, alpha_a) innovation:
   /// zero-mean while the model holds, drifting when the filter starts to lag.
   Eigen::Matrix<double, 2, 3> drift_{Eigen::Matrix<double, 2, 3>::Zero()};
