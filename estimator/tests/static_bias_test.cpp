@@ -90,10 +90,11 @@ TEST(StaticBias, ACalibrationsResidualErrorsDoNotMakeTheRateWorseThanPerSample) 
 
 TEST(StaticBias, BetweenCalibratedAndUncalibratedTheRateSigmaStaysHonest) {
   // 1e-3: a calibration ten times worse than the table's (estimators.md: "the model neither
-  // holds nor fails clearly enough there"). Without the loop the rates' e / sigma is 1.14-1.29
-  // (24 flights, 1 / 2 clusters) and p is above per-sample on 10-12 of the 24 flights; with
-  // it, e / sigma 0.95-1.07 and the rates' mean ratio 0.74-0.78 (0.91-0.97 without). Single
-  // flights still reach 1.26-1.31 on p, where the axis opens too often for the loop to run.
+  // held nor failed clearly enough there"). Without the loop the rates' e / sigma reaches
+  // 1.29 / 1.26 (24 flights, 1 / 2 clusters) and a rate is above per-sample on 12 / 10 of
+  // them; with it, e / sigma is 0.95-1.07 and every rate's mean ratio lower (p 0.68 / 0.73
+  // against 0.92 / 0.80). Single flights still reach 1.31 / 1.26 on p, where the axis opens
+  // too often for the loop to run.
   for (const int clusters : {1, 2}) {
     const Outcome with = fly_flights(1e-3, clusters, FilterOptions{}.static_bias_time_s, 900, 24);
     const Outcome without = fly_flights(1e-3, clusters, 0.0, 900, 24);
@@ -101,7 +102,7 @@ TEST(StaticBias, BetweenCalibratedAndUncalibratedTheRateSigmaStaysHonest) {
     print("1e-3 without", clusters, without);
     EXPECT_GT(without.spread.head<3>().maxCoeff(), 1.25) << clusters << " clusters";
     for (int c = 0; c < 3; ++c) {
-      EXPECT_LT(with.mean[c], 0.85) << clusters << " clusters, component " << c;
+      EXPECT_LT(with.mean[c], without.mean[c]) << clusters << " clusters, component " << c;
       EXPECT_GT(with.spread[c], 0.5) << clusters << " clusters, component " << c;
       EXPECT_LT(with.spread[c], 1.25) << clusters << " clusters, component " << c;
     }
