@@ -24,7 +24,13 @@ void parse_filter(TableReader& r, Config& cfg) {
   if (auto v = r.real("reset_gap_s", Need::kOptional, within(1e-4, 60.0, "s"))) {
     f.reset_gap_s = *v;
   }
-  if (auto v = r.real("static_bias_time_s", Need::kOptional, within(0.0, 10.0, "s"))) {
+  // 0 (off), or a loop slower than a few samples of any rate the daemon runs at: shorter, the
+  // estimate of a static error is all noise (estimators.md section 7).
+  const Check off_or_slow = [](double v) {
+    if (v == 0.0 || (v >= 0.005 && v <= 10.0)) return std::string();
+    return "must be 0 (off) or within [0.005, 10] s (got " + format_number(v) + ")";
+  };
+  if (auto v = r.real("static_bias_time_s", Need::kOptional, off_or_slow)) {
     f.static_bias_time_s = *v;
   }
 }

@@ -96,7 +96,9 @@ TEST(ConfigFilter, BadValuesNameTheirLine) {
                 "filter.innovation_false_alarm", "0.1");
   expect_single(diagnostics_of(base + "reset_gap_s = 0\n"), 19, "filter.reset_gap_s", "s");
   expect_single(diagnostics_of(base + "static_bias_time_s = -0.01\n"), 19, "filter.static_bias_time_s",
-                "[0, 10] s");
+                "0 (off) or within [0.005, 10] s");
+  expect_single(diagnostics_of(base + "static_bias_time_s = 0.001\n"), 19, "filter.static_bias_time_s",
+                "0 (off) or within [0.005, 10] s");
   const auto unknown = diagnostics_of(base + "gap_s = 1\n");
   ASSERT_EQ(unknown.size(), 1u);
   EXPECT_NE(unknown[0].message.find("reset_gap_s"), std::string::npos) << unknown[0].to_string();

@@ -194,8 +194,11 @@ void RateFilter::update_alpha_bias(const Estimate& m, const Vec6& z, const Mat6&
   // closed: not on a step that opened the axis (its innovation is the motion's lag), and not
   // on an axis opened on a quarter or more of its recent steps (over T), where the filter
   // follows the per-sample estimates (uncalibrated sensors): there the bias decays to zero
-  // with the same time constant. Never beyond 4 static sigmas of alpha.
+  // with the same time constant. Never beyond 4 static sigmas of alpha. A time constant
+  // shorter than two steps would overshoot (more than all of b out per step): the loop then
+  // takes out half per step.
   const double step = std::min(1.0, dt / options_.static_bias_time_s);
+  const bool overshoots = step > 0.5;
   for (int a = 0; a < 3; ++a) {
     const bool opened_now = opening[a] > 1.0;
     open_share_[a] += step * ((opened_now ? 1.0 : 0.0) - open_share_[a]);
@@ -208,8 +211,8 @@ void RateFilter::update_alpha_bias(const Estimate& m, const Vec6& z, const Mat6&
     const int iw = kW + a;
     const double gain = std::clamp(p_(iw, iw) / r_ww, 0.0, 1.0);
     const double limit = 4.0 * std::sqrt(std::max(0.0, m.cov_static(3 + a, 3 + a)));
-    alpha_bias_[a] = std::clamp(alpha_bias_[a] - gain / options_.static_bias_time_s * (z[a] - x_pred[iw]),
-                                -limit, limit);
+    const double k = overshoots ? gain * 0.5 / dt : gain / options_.static_bias_time_s;
+    alpha_bias_[a] = std::clamp(alpha_bias_[a] - k * (z[a] - x_pred[iw]), -limit, limit);
   }
 }
 

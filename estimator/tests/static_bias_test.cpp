@@ -153,5 +153,32 @@ TEST(StaticBias, ItFollowsAConstantOffsetUpToFourStaticSigmas) {
   }
 }
 
+TEST(StaticBias, ATimeConstantShorterThanTwoSamplesDoesNotOscillate) {
+  // static_bias_time_s below two sample periods (1 us asked, samples 0.5 ms apart; the config
+  // refuses less than 5 ms, RateFilter takes what it is given) would take out more than all of
+  // the bias per step: b would flip between the +-4-sigma bounds on every step (measured: on
+  // all of the last 500). The loop then takes out half per step instead. That is a loop
+  // averaging over two samples, noisy, but it does not oscillate: on a constant offset (3
+  // rad/s^2 on q-dot, the static part claiming 1, as above) it is at a bound on 193 of the
+  // last 500 steps.
+  const test::Flown run = test::fly(test::Flight{}, 1, 1000, 78);
+  FilterOptions f = test::defaults(FilterMode::kForward);
+  f.static_bias_time_s = 1e-6;
+  RateFilter filter(f);
+  int pinned = 0;
+  for (std::size_t k = 0; k < run.per_sample.size(); ++k) {
+    Estimate e = run.per_sample[k];
+    Mat6 s = Mat6::Zero();
+    s(4, 4) = 1.0;
+    e.cov += s;
+    e.cov_static = s;
+    e.alpha[1] += 3.0;
+    filter.update(e);
+    if (k >= 500) pinned += std::abs(filter.alpha_bias()[1]) >= 4.0 * (1.0 - 1e-12);
+  }
+  std::printf("T = 1 us: q-dot bias at a bound on %d of the last 500 steps\n", pinned);
+  EXPECT_LT(pinned, 250);
+}
+
 }  // namespace
 }  // namespace gyroless
