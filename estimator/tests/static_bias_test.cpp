@@ -65,6 +65,34 @@ void print(const char* what, int clusters, const Outcome& o) {
               o.spread[3], o.spread[4], o.spread[5]);
 }
 
+/// The 24 flights at `level`, with the loop at its default time constant and without it, both
+/// printed.
+struct WithAndWithout {
+  Outcome with, without;
+};
+WithAndWithout fly_with_and_without(double level, int clusters) {
+  WithAndWithout o{fly_flights(level, clusters, FilterOptions{}.static_bias_time_s, 900, 24),
+                   fly_flights(level, clusters, 0.0, 900, 24)};
+  char what[64];
+  std::snprintf(what, sizeof what, "%g with the loop", level);
+  print(what, clusters, o.with);
+  std::snprintf(what, sizeof what, "%g without", level);
+  print(what, clusters, o.without);
+  return o;
+}
+
+/// A white-noise estimate whose q-dot carries a constant `offset` (rad/s^2), with a static part
+/// that claims 1 rad/s^2 of q-dot and `r_dot_static` (a variance) of r-dot.
+Estimate with_q_dot_offset(Estimate e, double offset, double r_dot_static) {
+  Mat6 s = Mat6::Zero();
+  s(4, 4) = 1.0;
+  s(5, 5) = r_dot_static;
+  e.cov += s;
+  e.cov_static = s;
+  e.alpha[1] += offset;
+  return e;
+}
+
 TEST(StaticBias, ACalibrationsResidualErrorsDoNotMakeTheRateWorseThanPerSample) {
   // 3e-4 in scale factor and cross-axis: what a spin-table calibration leaves (calibration.md,
   // "Acceptance (measured)": 1 sigma 1.6e-4, actual errors up to 2.5-3.5e-4). Without the
@@ -73,10 +101,7 @@ TEST(StaticBias, ACalibrationsResidualErrorsDoNotMakeTheRateWorseThanPerSample) 
   // rate of every flight is below per-sample (0.94-0.95 at worst), every alpha keeps the
   // issue's 0.55, and e / sigma stays in the band.
   for (const int clusters : {1, 2}) {
-    const Outcome with = fly_flights(3e-4, clusters, FilterOptions{}.static_bias_time_s, 900, 24);
-    const Outcome without = fly_flights(3e-4, clusters, 0.0, 900, 24);
-    print("3e-4 with the loop", clusters, with);
-    print("3e-4 without", clusters, without);
+    const auto [with, without] = fly_with_and_without(3e-4, clusters);
     // These flights are ones where it matters: without the loop a rate is above per-sample.
     EXPECT_GT(without.worst.head<3>().maxCoeff(), 1.0) << clusters << " clusters";
     for (int c = 0; c < 6; ++c) {
@@ -96,10 +121,7 @@ TEST(StaticBias, BetweenCalibratedAndUncalibratedTheRateSigmaStaysHonest) {
   // against 0.92 / 0.80). Single flights still reach 1.31 / 1.26 on p, where the axis opens
   // too often for the loop to run.
   for (const int clusters : {1, 2}) {
-    const Outcome with = fly_flights(1e-3, clusters, FilterOptions{}.static_bias_time_s, 900, 24);
-    const Outcome without = fly_flights(1e-3, clusters, 0.0, 900, 24);
-    print("1e-3 with the loop", clusters, with);
-    print("1e-3 without", clusters, without);
+    const auto [with, without] = fly_with_and_without(1e-3, clusters);
     EXPECT_GT(without.spread.head<3>().maxCoeff(), 1.25) << clusters << " clusters";
     for (int c = 0; c < 3; ++c) {
       EXPECT_LT(with.mean[c], without.mean[c]) << clusters << " clusters, component " << c;
@@ -133,17 +155,10 @@ TEST(StaticBias, ItFollowsAConstantOffsetUpToFourStaticSigmas) {
   // (the rate's innovation opens q's axis on most steps), the filter follows the per-sample
   // estimates, and the loop does not run. p-dot, where no static part is claimed, has none;
   // r-dot, with a trace of one, stays within its 4 sigmas.
+  const test::Flown run = test::fly(test::Flight{}, 1, 1000, 78);
   for (const auto& [offset, expected] : {std::pair{3.0, 3.0}, std::pair{6.0, 4.0}, std::pair{40.0, 0.0}}) {
-    const test::Flown run = test::fly(test::Flight{}, 1, 1000, 78);
     RateFilter filter(test::defaults(FilterMode::kForward));
-    for (Estimate e : run.per_sample) {
-      Mat6 s = Mat6::Zero();
-      s.diagonal() << 0.0, 0.0, 0.0, 0.0, 1.0, 1e-6;
-      e.cov += s;
-      e.cov_static = s;
-      e.alpha[1] += offset;
-      filter.update(e);
-    }
+    for (const Estimate& e : run.per_sample) filter.update(with_q_dot_offset(e, offset, 1e-6));
     const Vec3& b = filter.alpha_bias();
     std::printf("offset %.0f rad/s^2: alpha bias %.3f %.3f %.4f\n", offset, b[0], b[1], b[2]);
     EXPECT_NEAR(b[1], expected, std::max(0.1 * expected, 0.05)) << "offset " << offset;
@@ -167,13 +182,7 @@ TEST(StaticBias, ATimeConstantShorterThanTwoSamplesDoesNotOscillate) {
   RateFilter filter(f);
   int pinned = 0;
   for (std::size_t k = 0; k < run.per_sample.size(); ++k) {
-    Estimate e = run.per_sample[k];
-    Mat6 s = Mat6::Zero();
-    s(4, 4) = 1.0;
-    e.cov += s;
-    e.cov_static = s;
-    e.alpha[1] += 3.0;
-    filter.update(e);
+    filter.update(with_q_dot_offset(run.per_sample[k], 3.0, 0.0));
     if (k >= 500) pinned += std::abs(filter.alpha_bias()[1]) >= 4.0 * (1.0 - 1e-12);
   }
   std::printf("T = 1 us: q-dot bias at a bound on %d of the last 500 steps\n", pinned);
